@@ -1,0 +1,1 @@
+"""helixlab: everything that decides — configuration, engine, API, CLI."""

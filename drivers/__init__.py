@@ -1,0 +1,1 @@
+"""Drivers for the real instruments. Never imports `app` or `simulators`."""

@@ -1,0 +1,1 @@
+"""Simulated instruments and the physics twin they share. Never imports `app`."""
