@@ -1,0 +1,134 @@
+"""Benchmarks of the physics twin. Numbers only: speed is never asserted in tests.
+
+- twin real-time factor: the lab's printed swimmer in a 3 mm glycerol channel, coil field map,
+  gravity, 10 Hz 5 mT rotating field, 3.5 MHz standing wave in burst mode (5 cycles at 5 kHz),
+  default time step.
+- force evaluation: force and torque on the thesis' acoustic helix as 21 spheres, coefficients
+  cached, called the way the twin and the CLI call it.
+- the same helix sphere by sphere through `osaft` (Hasegawa & Yosioka 1969), the reference
+  implementation, measured in the same run; its answer is compared with ours as a check that
+  both computed the same thing.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from simulators.twin.acoustics import AcousticField, Burst, attenuation_np_m
+from simulators.twin.chain import acoustic_load, helix_chain
+from simulators.twin.channel import Channel
+from simulators.twin.coils import rotating_field_currents
+from simulators.twin.materials import fluid, solid
+from simulators.twin.presets import ACOUSTIC_HELIX, printed_swimmer
+from simulators.twin.scattering import series_length, wavenumber_1_m
+from simulators.twin.twin import Twin, TwinConfig
+
+BENCH_SPHERES = 21
+
+
+def _best_of(repeats: int, batch: int, call: Callable[[], object]) -> float:
+    """Median seconds per call over `repeats` batches of `batch` calls."""
+    samples = []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        for _ in range(batch):
+            call()
+        samples.append((time.perf_counter() - started) / batch)
+    return statistics.median(samples)
+
+
+def twin_real_time_factor(simulated_s: float) -> dict[str, float]:
+    config = TwinConfig(
+        swimmer=printed_swimmer(), fluid=fluid("glycerol"), channel=Channel(radius_m=1.5e-3)
+    )
+    twin = Twin(config, seed=1)
+    twin.set_coil_currents(rotating_field_currents(config.coils, 5e-3, 10.0))
+    twin.set_acoustic(AcousticField(3.5e6, 650e3, "standing", Burst(cycles=5, rate_hz=5e3)))
+    started = time.perf_counter()
+    twin.warm_up()
+    warm_up_s = time.perf_counter() - started
+    started = time.perf_counter()
+    twin.advance(simulated_s)
+    wall_s = time.perf_counter() - started
+    return {
+        "twin_real_time_factor": simulated_s / wall_s,
+        "twin_step_us": wall_s / math.ceil(simulated_s / config.time_step_s) * 1e6,
+        "twin_time_step_s": config.time_step_s,
+        "twin_kernel_load_s": warm_up_s,
+    }
+
+
+def _bench_pose() -> tuple[np.ndarray, np.ndarray]:
+    """A tilted, spun helix across a few acoustic half-wavelengths above the transducer."""
+    tilt, spin = math.radians(20.0), math.radians(30.0)
+    c, s = math.cos(spin), math.sin(spin)
+    rotation = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    c, s = math.cos(tilt), math.sin(tilt)
+    rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ rotation
+    return np.array([2.0e-3, 1.0e-4, -5.0e-5]), rotation
+
+
+def force_evaluation(repeats: int) -> dict[str, float]:
+    nickel, water = solid("nickel"), fluid("water")
+    field = AcousticField(3.5e6, 100e3, "standing")
+    chain = helix_chain(ACOUSTIC_HELIX, nickel, BENCH_SPHERES)
+    load = acoustic_load([chain], water, field, ACOUSTIC_HELIX.centroid_m)
+    position, rotation = _bench_pose()
+    ours_s = _best_of(repeats, 2000, lambda: load.force_torque(position, rotation))
+    ours_force, ours_torque = load.force_torque(position, rotation)
+
+    import osaft  # a test and bench dependency only
+
+    k = wavenumber_1_m(water, field.frequency_hz)
+    reference = osaft.hasegawa1969.ARF(
+        f=field.frequency_hz,
+        R_0=chain.radius_m,
+        rho_s=nickel.density_kg_m3,
+        E_s=nickel.youngs_modulus_pa,
+        nu_s=nickel.poisson_ratio,
+        rho_f=water.density_kg_m3,
+        c_f=water.sound_speed_m_s,
+        p_0=field.pressure_amplitude_pa,
+        wave_type=osaft.WaveType.STANDING,
+        position=0.0,
+        N_max=series_length(k * chain.radius_m),
+    )
+    alpha = attenuation_np_m(water, field.frequency_hz)
+    levers = (rotation @ load.offsets_m.T).T
+
+    def osaft_force_torque() -> tuple[np.ndarray, np.ndarray]:
+        forces = np.empty(len(levers))
+        for j, lever in enumerate(levers):
+            x = position[0] + lever[0]
+            reference.position = k * x
+            forces[j] = reference.compute_arf() * math.exp(-2.0 * alpha * max(x, 0.0))
+        force = np.array([forces.sum(), 0.0, 0.0])
+        return force, np.cross(levers, np.outer(forces, [1.0, 0.0, 0.0])).sum(axis=0)
+
+    osaft_s = _best_of(max(1, repeats // 4), 3, osaft_force_torque)
+    osaft_force, osaft_torque = osaft_force_torque()
+    return {
+        "force_eval_us": ours_s * 1e6,
+        "osaft_eval_us": osaft_s * 1e6,
+        "force_speedup_vs_osaft": osaft_s / ours_s,
+        "force_relative_difference_vs_osaft": float(
+            np.linalg.norm(ours_force - osaft_force) / np.linalg.norm(osaft_force)
+        ),
+        "torque_relative_difference_vs_osaft": float(
+            np.linalg.norm(ours_torque - osaft_torque) / np.linalg.norm(osaft_torque)
+        ),
+    }
+
+
+def run_all(quick: bool = False) -> dict[str, Any]:
+    results: dict[str, Any] = {}
+    results.update(twin_real_time_factor(2.0 if quick else 20.0))
+    results.update(force_evaluation(3 if quick else 15))
+    results["force_spheres"] = BENCH_SPHERES
+    return results

@@ -1,0 +1,39 @@
+"""`helixlab`: one console script, one subcommand per job.
+
+Each subcommand module registers its parser and handler; a handler returns the exit code.
+Bad input (a ValueError from the models) is reported in one line, exit code 2, no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from app.cli import bench, force, simulate
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="helixlab",
+        description="Control software and physics twin of a magneto-acoustic microswimmer rig.",
+    )
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for module in (force, simulate, bench):
+        module.register(commands)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        code: int = args.handler(args)
+    except ValueError as error:
+        print(f"helixlab {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,131 @@
+"""The `helixlab` console script, run as a user runs it: JSON on stdout, one-line errors."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from simulators.twin.materials import fluid, solid
+from simulators.twin.scattering import contrast_factor, wavenumber_1_m
+
+HELIXLAB = Path(sys.executable).with_name("helixlab")
+
+
+def helixlab(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [str(HELIXLAB), *args], capture_output=True, text=True, timeout=600, env=os.environ
+    )
+
+
+def run_json(*args: str) -> dict:
+    done = helixlab(*args)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout)
+
+
+FORCE_FLAGS = [
+    "--pitch-um", "370", "--turns", "3", "--filament-diameter-um", "80",
+    "--helix-diameter-um", "500", "--material", "nickel", "--fluid", "water",
+    "--pressure-kpa", "100",
+]  # fmt: skip
+
+
+def test_force_reports_its_contract_keys():
+    out = run_json("force", *FORCE_FLAGS, "--frequency-mhz", "3.5", "--wave", "standing")
+    for key in ("force_n", "torque_n_m", "spheres", "sphere_radius_m", "contrast_factor", "ka"):
+        assert key in out
+    assert len(out["force_n"]) == len(out["torque_n_m"]) == 3
+    assert out["spheres"] == 61
+    assert out["contrast_factor"] == pytest.approx(contrast_factor(solid("nickel"), fluid("water")))
+
+
+def test_force_of_small_spheres_is_the_gorkov_sum():
+    """At 0.2 MHz each sphere is Gor'kov-small: F = Σ 4πΦ a³ k E_ac sin(2k x_j), along x."""
+    out = run_json(
+        "force", *FORCE_FLAGS, "--frequency-mhz", "0.2", "--wave", "standing", "--spheres", "30",
+        "--center-um", "900",
+    )  # fmt: skip
+    water, nickel = fluid("water"), solid("nickel")
+    k = wavenumber_1_m(water, 0.2e6)
+    a = out["sphere_radius_m"]
+    phase = (np.arange(30) + 0.5) / 30 * 6 * math.pi
+    x = 900e-6 + 370e-6 * (phase / (2 * math.pi) - 1.5)
+    energy = 100e3**2 / (4 * water.density_kg_m3 * water.sound_speed_m_s**2)
+    gorkov = np.sum(
+        4 * math.pi * contrast_factor(nickel, water) * a**3 * k * energy * np.sin(2 * k * x)
+    )
+    # Attenuation over the 1 mm span in water is 1e-4 relative; the Gor'kov limit (ka²) 1e-3.
+    assert out["force_n"][0] == pytest.approx(gorkov, rel=2e-3)
+    assert out["force_n"][1:] == [0.0, 0.0]
+
+
+def test_force_burst_mode_scales_by_the_duty():
+    continuous = run_json("force", *FORCE_FLAGS)
+    bursts = run_json("force", *FORCE_FLAGS, "--burst-cycles", "5", "--burst-rate-hz", "5000")
+    assert bursts["duty"] == pytest.approx(5 * 5000 / 3.5e6)
+    assert bursts["force_n"][0] == pytest.approx(continuous["force_n"][0] * bursts["duty"])
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--pressure-kpa", "-5"], "p_a"),
+        (["--burst-cycles", "5"], "both --burst-cycles and --burst-rate-hz"),
+        (["--c-shear", "5000"], "bulk modulus"),
+        (["--burst-cycles", "50000", "--burst-rate-hz", "5000"], "duty"),
+    ],
+)
+def test_force_refuses_bad_input_in_one_line(args, message):
+    done = helixlab("force", *args)
+    assert done.returncode == 2
+    assert message in done.stderr
+    assert "Traceback" not in done.stderr
+
+
+def test_simulate_reports_its_contract_keys():
+    out = run_json(
+        "simulate", "--pitch-mm", "1", "--amplitude-mm", "0.4", "--filament-diameter-mm", "0.2",
+        "--turns", "4", "--viscosity-pa-s", "1", "--field-mt", "5", "--frequency-hz", "10",
+        "--moment-am2", "6e-4", "--moment-angle-deg", "30", "--rotations", "6", "--no-gravity",
+    )  # fmt: skip
+    for key in (
+        "mason_number", "advance_per_rotation_mm", "wobble_deg", "mean_velocity_mm_s",
+        "path_radius_mm", "stepped_out", "real_time_factor",
+    ):  # fmt: skip
+        assert key in out
+    assert out["mason_number"] == pytest.approx(0.414, abs=0.001)
+    assert out["stepped_out"] is False
+    assert out["mean_velocity_mm_s"][0] == pytest.approx(10 * out["advance_per_rotation_mm"])
+    assert out["real_time_factor"] > 0
+
+
+def test_simulate_writes_the_trajectory(tmp_path):
+    path = tmp_path / "run.csv"
+    out = run_json(
+        "simulate", "--rotations", "2", "--channel-diameter-mm", "3", "--acoustic-pressure-kpa",
+        "650", "--burst-cycles", "5", "--burst-rate-hz", "5000", "--out-csv", str(path),
+    )  # fmt: skip
+    rows = path.read_text().splitlines()
+    assert rows[0].startswith("time_s,x_mm,y_mm,z_mm")
+    assert len(rows) == 1 + 1 + 100  # header, start, 2 rotations of 50 steps
+    last = [float(v) for v in rows[-1].split(",")]
+    assert last[1:4] == pytest.approx(out["final_position_mm"], abs=1e-6)
+
+
+def test_simulate_refuses_swirl_without_a_channel():
+    done = helixlab("simulate", "--swirl-rad-s", "3")
+    assert done.returncode == 2
+    assert "need a channel" in done.stderr
+
+
+def test_bench_prints_the_measured_keys():
+    out = run_json("bench", "--quick")
+    for key in ("twin_real_time_factor", "force_eval_us", "force_speedup_vs_osaft"):
+        assert out[key] > 0
+    # Both implementations computed the same force, so the ratio compares like with like.
+    assert out["force_relative_difference_vs_osaft"] < 1e-6
