@@ -1,4 +1,4 @@
-"""JSON on stdout, the contract of every physics subcommand."""
+"""JSON on stdout, the contract of every physics subcommand; progress notes on stderr."""
 
 from __future__ import annotations
 
@@ -23,6 +23,12 @@ def _plain(value: Any) -> Any:
     if isinstance(value, np.floating | float):
         return None if math.isnan(value) else float(value)
     return value
+
+
+def note(message: str) -> None:
+    """A progress line for a person at a terminal; nothing when stderr is piped."""
+    if sys.stderr.isatty():
+        print(f"helixlab: {message}…", file=sys.stderr, flush=True)
 
 
 def print_json(payload: dict[str, Any]) -> None:

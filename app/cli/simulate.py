@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from app.cli.force import burst
-from app.cli.output import print_json
+from app.cli.output import note, print_json
 from simulators.twin.acoustics import AcousticField
 from simulators.twin.channel import Channel
 from simulators.twin.coils import CoilSet, rotating_field_currents
@@ -64,15 +64,26 @@ def register(commands: Any) -> None:
     )
     p.add_argument("--rotations", type=float, default=20.0, help="field rotations to simulate")
     p.add_argument("--gravity", action=argparse.BooleanOptionalAction, default=True)
-    p.add_argument("--acoustic-pressure-kpa", type=float, default=0.0, help="p_a; 0 = off")
+    p.add_argument(
+        "--acoustic-pressure-kpa",
+        "--acoustic",
+        dest="acoustic_pressure_kpa",
+        type=float,
+        default=0.0,
+        help="transducer on with this p_a (kPa); 0 = off",
+    )
     p.add_argument("--acoustic-frequency-mhz", type=float, default=3.5)
     p.add_argument("--acoustic-wave", choices=("standing", "travelling"), default="standing")
     p.add_argument("--burst-cycles", type=int)
     p.add_argument("--burst-rate-hz", type=float)
     p.add_argument("--channel-diameter-mm", type=float, help="default: unbounded fluid")
-    p.add_argument(
-        "--swirl-rad-s", type=float, default=0.0, help="forced vortex Γ (needs a channel)"
+    swirl = p.add_mutually_exclusive_group()
+    swirl.add_argument(
+        "--swirl",
+        type=float,
+        help="forced-vortex swirl Γ as in the thesis, per field rotation of 2π (it used π/10)",
     )
+    swirl.add_argument("--swirl-rad-s", type=float, help="forced-vortex swirl Γ in rad/s")
     p.add_argument("--poiseuille-mm-s", type=float, default=0.0, help="axial flow on the axis")
     p.add_argument("--drag-model", choices=("gray-hancock", "lighthill"), default="gray-hancock")
     p.add_argument("--time-step-ms", type=float, default=2.0, help="largest integrator step")
@@ -101,14 +112,21 @@ def swimmer_from(args: argparse.Namespace) -> Swimmer:
     )
 
 
+def swirl_rad_s(args: argparse.Namespace) -> float:
+    """The thesis' Γ is dimensionless against a field rotation of 2π: Γ [rad/s] = Γ × |f|."""
+    if args.swirl is not None:
+        return float(args.swirl * abs(args.frequency_hz))
+    return 0.0 if args.swirl_rad_s is None else float(args.swirl_rad_s)
+
+
 def channel_from(args: argparse.Namespace) -> Channel | None:
     if args.channel_diameter_mm is None:
-        if args.swirl_rad_s or args.poiseuille_mm_s:
+        if swirl_rad_s(args) or args.poiseuille_mm_s:
             raise ValueError("swirl and Poiseuille flow need a channel (--channel-diameter-mm)")
         return None
     return Channel(
         radius_m=0.5 * args.channel_diameter_mm * MM,
-        swirl_rad_s=args.swirl_rad_s,
+        swirl_rad_s=swirl_rad_s(args),
         poiseuille_max_m_s=args.poiseuille_mm_s * MM,
     )
 
@@ -160,6 +178,7 @@ def run(args: argparse.Namespace) -> int:
             )
         )
     duration_s = args.rotations / abs(args.frequency_hz)
+    note("loading the twin's kernels (the first run ever compiles them, about 20 s)")
     twin.warm_up()
     started = time.perf_counter()
     trajectory = twin.record(duration_s)

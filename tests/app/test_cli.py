@@ -107,7 +107,7 @@ def test_simulate_reports_its_contract_keys():
 def test_simulate_writes_the_trajectory(tmp_path):
     path = tmp_path / "run.csv"
     out = run_json(
-        "simulate", "--rotations", "2", "--channel-diameter-mm", "3", "--acoustic-pressure-kpa",
+        "simulate", "--rotations", "2", "--channel-diameter-mm", "3", "--acoustic",
         "650", "--burst-cycles", "5", "--burst-rate-hz", "5000", "--out-csv", str(path),
     )  # fmt: skip
     rows = path.read_text().splitlines()
@@ -129,3 +129,15 @@ def test_bench_prints_the_measured_keys():
         assert out[key] > 0
     # Both implementations computed the same force, so the ratio compares like with like.
     assert out["force_relative_difference_vs_osaft"] < 1e-6
+
+
+def test_simulate_takes_the_thesis_swirl_and_the_acoustic_shorthand():
+    from app.cli import build_parser
+    from app.cli.simulate import swirl_rad_s
+
+    parser = build_parser()
+    args = parser.parse_args(["simulate", "--swirl", str(math.pi / 10), "--frequency-hz", "-10"])
+    assert swirl_rad_s(args) == pytest.approx(math.pi)  # = ω/20, the thesis' ratio
+    assert parser.parse_args(["simulate", "--acoustic", "650"]).acoustic_pressure_kpa == 650.0
+    with pytest.raises(SystemExit):
+        parser.parse_args(["simulate", "--swirl", "0.3", "--swirl-rad-s", "3"])
