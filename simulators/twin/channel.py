@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from simulators.twin.jit import kernel
+from simulators.twin.jit import inline_kernel, kernel
 from simulators.twin.vectors import body_point_to_lab
 
 PUSH_MARGIN_M = 1e-12  # land just inside, not on the boundary up to rounding
@@ -87,6 +87,12 @@ def may_touch(
     return False
 
 
+@inline_kernel
+def _through_wall(rho2: float, clearance_m: float) -> bool:
+    """Is a sample whose centre is √rho2 from the axis, with `clearance_m` = R − r, outside?"""
+    return clearance_m <= 0.0 or rho2 > clearance_m * clearance_m
+
+
 @kernel
 def contact_force_torque(
     position_m: NDArray[np.float64],
@@ -103,7 +109,7 @@ def contact_force_torque(
         x, y, z = body_point_to_lab(position_m, rotation, points_m, j)
         r_j = radii_m[j]
         rho2 = y * y + z * z
-        wall = rho2 > (radius_m - r_j) * (radius_m - r_j)
+        wall = _through_wall(rho2, radius_m - r_j) and rho2 > 0.0
         floor = floor_x_m - (x - r_j)
         if not wall and floor <= 0.0:
             continue
@@ -139,13 +145,15 @@ def push_inside(
     Cyclic projection: each sweep moves the body back across every boundary a sample
     crosses. Wall discs and the floor are convex, so this converges whenever the body fits.
     """
+    if radii_m.shape[0] > 0 and radii_m.max() >= radius_m:
+        return False  # a sample wider than the channel never fits
     for _ in range(MAX_SWEEPS):
         clear = True
         for j in range(points_m.shape[0]):
             x, y, z = body_point_to_lab(position_m, rotation, points_m, j)
             r_j = radii_m[j]
             rho2 = y * y + z * z
-            if rho2 > (radius_m - r_j) * (radius_m - r_j) and rho2 > 0.0:
+            if _through_wall(rho2, radius_m - r_j):
                 rho = math.sqrt(rho2)
                 depth = rho + r_j - radius_m + PUSH_MARGIN_M
                 position_m[1] -= depth * y / rho

@@ -22,6 +22,7 @@ from simulators.twin.coils import CoilCurrents, CoilSet
 from simulators.twin.geometry import Swimmer
 from simulators.twin.hydrodynamics import (
     DragModel,
+    TailQuadrature,
     drag_coefficients,
     head_drag,
     swimmer_resistance,
@@ -93,9 +94,10 @@ def axis_angle_quaternion(axis: FloatArray, angle_rad: float) -> FloatArray:
     return np.concatenate([[math.cos(0.5 * angle_rad)], math.sin(0.5 * angle_rad) * unit])
 
 
-def _contact_samples(config: TwinConfig, com: FloatArray) -> tuple[FloatArray, FloatArray]:
-    swimmer = config.swimmer
-    quad = tail_quadrature(swimmer.helix, config.quadrature_nodes_per_turn)
+def _contact_samples(
+    swimmer: Swimmer, quad: TailQuadrature, com: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """The tail's quadrature nodes with the filament radius, the head's axis with its radius."""
     points = [quad.points_m]
     radii = [np.full(len(quad.points_m), swimmer.helix.filament_radius_m)]
     if swimmer.head is not None:
@@ -122,11 +124,11 @@ class Twin:
         swimmer = config.swimmer
         fluid = config.fluid
         self._com_body = swimmer.centre_of_mass_m
-        resistance = swimmer_resistance(
-            swimmer, fluid.viscosity_pa_s, config.drag_model, config.quadrature_nodes_per_turn
+        inverse = np.linalg.inv(
+            swimmer_resistance(
+                swimmer, fluid.viscosity_pa_s, config.drag_model, config.quadrature_nodes_per_turn
+            )
         )
-        self.resistance = resistance
-        inverse = np.linalg.inv(resistance)
         self.mobility: FloatArray = np.asarray(0.5 * (inverse + inverse.T), dtype=np.float64)
         self._acoustic_chains = [
             helix_chain(swimmer.helix, swimmer.tail_material, config.tail_spheres)
@@ -161,7 +163,7 @@ class Twin:
             head_translational, head_rotational = drag.translational, drag.rotational
         else:
             head_offset = head_translational = head_rotational = np.zeros(3)
-        contact_points, contact_radii = _contact_samples(config, com)
+        contact_points, contact_radii = _contact_samples(swimmer, quad, com)
         channel = config.channel
         rot_mobility = float(np.linalg.eigvalsh(self.mobility[3:, 3:]).max())
         trans_mobility = float(np.linalg.eigvalsh(self.mobility[:3, :3]).max())
@@ -270,7 +272,7 @@ class Twin:
         points = state.position_m + self._model.contact_points_m @ state.rotation.T
         return points, self._model.contact_radii_m.copy()
 
-    def max_field_t(self, duration_s: float, n_steps: int) -> float:
+    def _field_bound_t(self, duration_s: float, n_steps: int) -> float:
         """A bound on |B| over the next `duration_s`: the centre field at every step instant,
         with 10 % margin for the field map's departure from it (< 1 % within 0.2 R) and for
         peaks between instants."""
@@ -327,7 +329,7 @@ class Twin:
             noise = self._rng.standard_normal((n_steps, 6))
         else:
             factor, noise = np.zeros((6, 6)), np.zeros((0, 6))
-        n_sub = substeps(self._model, h, self.max_field_t(duration_s, n_steps))
+        n_sub = substeps(self._model, h, self._field_bound_t(duration_s, n_steps))
         y, blocked = advance(
             self._model,
             self._y,

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from simulators.twin.channel import contact_force_torque, flow_at, push_inside
+from simulators.twin.channel import Channel, contact_force_torque, flow_at, push_inside
 from simulators.twin.materials import fluid
 from simulators.twin.presets import printed_swimmer
 from simulators.twin.twin import Twin, TwinConfig, axis_angle_quaternion
@@ -93,3 +93,10 @@ def test_push_inside_reports_a_body_that_cannot_fit():
     body, radii = _outline()
     lying = rotation_matrix(axis_angle_quaternion(np.array([0.0, 0.0, 1.0]), 0.5 * math.pi))
     assert not push_inside(np.array([0.02, 0.0, 0.0]), lying, body, radii, 1.5e-3, 0.0)
+
+
+def test_a_swimmer_wider_than_the_channel_is_refused():
+    narrow = Channel(radius_m=0.35e-3)  # the head alone is 0.8 mm wide
+    config = TwinConfig(swimmer=printed_swimmer(), fluid=fluid("glycerol"), channel=narrow)
+    with pytest.raises(ValueError, match="does not fit"):
+        Twin(config)
