@@ -183,14 +183,7 @@ def run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     trajectory = twin.record(duration_s)
     wall_s = time.perf_counter() - started
-    currents = twin.coil_currents
-    field_at_swimmer = np.array(
-        [
-            config.coils.field_t(r, currents.at(t))
-            for t, r in zip(trajectory.time_s, trajectory.position_m, strict=True)
-        ]
-    )
-    summary = summarize(trajectory, field_at_swimmer, swimmer.moment_body_am2, args.frequency_hz)
+    summary = summarize(trajectory, swimmer.moment_body_am2, args.frequency_hz)
     if args.out_csv is not None:
         write_csv(args.out_csv, trajectory)
     print_json(

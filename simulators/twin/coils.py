@@ -95,6 +95,29 @@ def pair_field(
 
 
 @kernel
+def _column(
+    k: int,
+    point_m: NDArray[np.float64],
+    centre_m: NDArray[np.float64],
+    radii_m: NDArray[np.float64],
+    turns: NDArray[np.float64],
+    uniform: bool,
+) -> tuple[float, float, float]:
+    """Field per ampere of pair k at `point_m`: the map, or the centre value along axis k."""
+    if uniform:
+        gain = centre_gain_t_per_a(radii_m[k], turns[k])
+        return (gain if k == 0 else 0.0), (gain if k == 1 else 0.0), (gain if k == 2 else 0.0)
+    return pair_field(
+        k,
+        radii_m[k],
+        turns[k],
+        point_m[0] - centre_m[0],
+        point_m[1] - centre_m[1],
+        point_m[2] - centre_m[2],
+    )
+
+
+@kernel
 def field_per_ampere(
     point_m: NDArray[np.float64],
     centre_m: NDArray[np.float64],
@@ -105,17 +128,7 @@ def field_per_ampere(
     """G(r): column k is the field in tesla per ampere in pair k at `point_m`."""
     g = np.zeros((3, 3))
     for k in range(3):
-        if uniform:
-            g[k, k] = centre_gain_t_per_a(radii_m[k], turns[k])
-        else:
-            g[0, k], g[1, k], g[2, k] = pair_field(
-                k,
-                radii_m[k],
-                turns[k],
-                point_m[0] - centre_m[0],
-                point_m[1] - centre_m[1],
-                point_m[2] - centre_m[2],
-            )
+        g[0, k], g[1, k], g[2, k] = _column(k, point_m, centre_m, radii_m, turns, uniform)
     return g
 
 
@@ -137,27 +150,11 @@ def field_t(
         current = (
             waveform[0, k] * math.sin(waveform[1, k] * time_s + waveform[2, k]) + waveform[3, k]
         )
-        if current == 0.0:
-            continue
-        if uniform:
-            gain = centre_gain_t_per_a(radii_m[k], turns[k])
-            gx, gy, gz = (
-                (gain if k == 0 else 0.0),
-                (gain if k == 1 else 0.0),
-                (gain if k == 2 else 0.0),
-            )
-        else:
-            gx, gy, gz = pair_field(
-                k,
-                radii_m[k],
-                turns[k],
-                point_m[0] - centre_m[0],
-                point_m[1] - centre_m[1],
-                point_m[2] - centre_m[2],
-            )
-        bx += gx * current
-        by += gy * current
-        bz += gz * current
+        if current != 0.0:
+            gx, gy, gz = _column(k, point_m, centre_m, radii_m, turns, uniform)
+            bx += gx * current
+            by += gy * current
+            bz += gz * current
     return bx, by, bz
 
 

@@ -308,10 +308,12 @@ def _record(
     rec_time: FloatArray,
     rec_state: FloatArray,
     rec_velocity: FloatArray,
+    rec_field: FloatArray,
 ) -> None:
     rec_time[k] = t
     rec_state[k] = y
     rec_velocity[k] = velocities(model, t, y, waveform)
+    rec_field[k, 0], rec_field[k, 1], rec_field[k, 2] = magnetic_field_t(model, y[:3], t, waveform)
 
 
 @kernel
@@ -329,14 +331,15 @@ def advance(
     rec_time: FloatArray,
     rec_state: FloatArray,
     rec_velocity: FloatArray,
+    rec_field: FloatArray,
 ) -> tuple[FloatArray, int]:
     """Take `n_steps` steps of h, each in `n_sub` RK4 sub-steps, from (t0, y0); record every
     `record_every`-th state.
 
     `brownian_factor` is √(2kT)·chol(M) (6×6) and `noise` holds standard normals (n_steps, 6);
-    `noise` is empty when Brownian motion is off. Records start with the initial state and
-    their arrays must hold 1 + n_steps // record_every rows. Returns the final state and the
-    number of steps whose rotation the channel blocked.
+    `noise` is empty when Brownian motion is off. Records (time, state, velocities, field at
+    the swimmer) start with the initial state; their arrays hold 1 + n_steps // record_every
+    rows. Returns the final state and the number of steps whose rotation the channel blocked.
     """
     y = y0.copy()
     previous = np.empty(7)
@@ -344,7 +347,7 @@ def advance(
     position = np.empty(3)
     blocked = 0
     if record_every > 0:
-        _record(model, t0, y, waveform, 0, rec_time, rec_state, rec_velocity)
+        _record(model, t0, y, waveform, 0, rec_time, rec_state, rec_velocity, rec_field)
     for i in range(n_steps):
         t = t0 + i * h
         hs = h / n_sub
@@ -382,5 +385,6 @@ def advance(
                 rec_time,
                 rec_state,
                 rec_velocity,
+                rec_field,
             )
     return y, blocked

@@ -83,15 +83,14 @@ class SwimSummary:
 
 def summarize(
     trajectory: Trajectory,
-    field_t: FloatArray,
     moment_body_am2: FloatArray,
     frequency_hz: float,
     start_fraction: float = 0.5,
 ) -> SwimSummary:
     """Summaries over the part of `trajectory` after `start_fraction` of its duration.
 
-    `field_t` (n, 3) is the field at the swimmer at each sample; the swimmer has stepped out
-    when its moment turns about x measurably fewer times than that field.
+    The swimmer has stepped out when its moment turns about x measurably fewer times than the
+    field it felt.
     """
     t = trajectory.time_s
     window = t >= t[0] + start_fraction * (t[-1] - t[0])
@@ -100,7 +99,7 @@ def summarize(
     duration = time[-1] - time[0]
     velocity = (position[-1] - position[0]) / duration
     spin = turns_about_x(axes @ moment_body_am2)
-    field = turns_about_x(field_t[window])
+    field = turns_about_x(trajectory.field_t[window])
     return SwimSummary(
         wobble_deg=float(np.degrees(wobble_angle_rad(trajectory.orientation[window]).mean())),
         mean_velocity_m_s=velocity,

@@ -78,13 +78,15 @@ class TwinState:
 
 @dataclass(frozen=True)
 class Trajectory:
-    """Sampled motion: times (n,), positions (n, 3), quaternions (n, 4), velocities (n, 3) each."""
+    """Sampled motion: times (n,), positions (n, 3), quaternions (n, 4), velocities and the
+    field felt (n, 3) each."""
 
     time_s: FloatArray
     position_m: FloatArray
     orientation: FloatArray
     velocity_m_s: FloatArray
     angular_velocity_rad_s: FloatArray
+    field_t: FloatArray  # (n, 3) the magnetic field at the swimmer
     wall_blocked_steps: int
 
 
@@ -295,6 +297,7 @@ class Twin:
         advance(
             self._model, self._y, self._time_s, self.config.time_step_s, 0, 1, self._waveform,
             np.zeros((6, 6)), np.zeros((0, 6)), 0, np.zeros(0), np.zeros((0, 7)), np.zeros((0, 6)),
+            np.zeros((0, 3)),
         )  # fmt: skip
 
     def advance(self, duration_s: float) -> None:
@@ -321,6 +324,7 @@ class Twin:
         rec_time = np.zeros(n_rec)
         rec_state = np.zeros((n_rec, 7))
         rec_velocity = np.zeros((n_rec, 6))
+        rec_field = np.zeros((n_rec, 3))
         if self.config.temperature_k > 0:
             kt_j = BOLTZMANN_J_K * self.config.temperature_k
             factor: FloatArray = np.asarray(
@@ -344,6 +348,7 @@ class Twin:
             rec_time,
             rec_state,
             rec_velocity,
+            rec_field,
         )
         if not np.isfinite(y).all():
             raise FloatingPointError(
@@ -360,5 +365,6 @@ class Twin:
             orientation=rec_state[:, 3:],
             velocity_m_s=rec_velocity[:, :3],
             angular_velocity_rad_s=rec_velocity[:, 3:],
+            field_t=rec_field,
             wall_blocked_steps=int(blocked),
         )

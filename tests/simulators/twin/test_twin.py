@@ -42,17 +42,7 @@ def _spin(config: TwinConfig, field_t: float, frequency_hz: float, rotations: fl
     twin = Twin(config, **twin_kw)
     twin.set_coil_currents(rotating_field_currents(config.coils, field_t, frequency_hz))
     trajectory = twin.record(rotations / abs(frequency_hz))
-    fields = np.array(
-        [
-            config.coils.field_t(r, twin.coil_currents.at(t))
-            for t, r in zip(trajectory.time_s, trajectory.position_m, strict=True)
-        ]
-    )
-    return (
-        twin,
-        trajectory,
-        summarize(trajectory, fields, config.swimmer.moment_body_am2, frequency_hz),
-    )
+    return twin, trajectory, summarize(trajectory, config.swimmer.moment_body_am2, frequency_hz)
 
 
 @pytest.mark.parametrize("head", [None, PRINTED_HEAD])
@@ -112,7 +102,7 @@ def test_low_mason_numbers_are_stable_with_sub_steps_and_diverge_without():
     raw.set_coil_currents(rotating_field_currents(config.coils, 20e-3, 10.0))
     y, _ = advance(
         raw._model, raw._y, 0.0, 1e-3, 1000, 1, raw._waveform, np.zeros((6, 6)), np.zeros((0, 6)),
-        0, np.zeros(0), np.zeros((0, 7)), np.zeros((0, 6)),
+        0, np.zeros(0), np.zeros((0, 7)), np.zeros((0, 6)), np.zeros((0, 3)),
     )  # fmt: skip
     assert not np.isfinite(y).all() or np.abs(y[:3] - raw.state.position_m).max() > 1.0
 
