@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from simulators.twin.channel import Channel, contact_force_torque, flow_at, push_inside
@@ -72,7 +72,6 @@ def _outline():
     return (points - state.position_m) @ state.rotation, radii  # back to body offsets
 
 
-@settings(max_examples=60, deadline=None)
 @given(
     axis=st.tuples(*[st.floats(-1, 1)] * 3).filter(lambda v: np.linalg.norm(v) > 0.1),
     angle=st.floats(0, 2 * math.pi),

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from simulators.twin.acoustics import AcousticField
@@ -168,7 +168,6 @@ def test_sinks_to_the_floor_and_rests_on_it():
     assert (points[:, 0] - radii).min() == pytest.approx(0.0, abs=2e-6)
 
 
-@settings(max_examples=12, deadline=None)
 @given(
     axis=st.sampled_from([1, 2]),
     frequency_hz=st.sampled_from([-15.0, -5.0, 5.0, 15.0]),
