@@ -141,3 +141,32 @@ def test_simulate_takes_the_thesis_swirl_and_the_acoustic_shorthand():
     assert parser.parse_args(["simulate", "--acoustic", "650"]).acoustic_pressure_kpa == 650.0
     with pytest.raises(SystemExit):
         parser.parse_args(["simulate", "--swirl", "0.3", "--swirl-rad-s", "3"])
+
+
+def test_sim_instrument_serves_a_33220a_until_interrupted():
+    import re
+    import signal
+    import socket as sockets
+
+    from drivers.agilent33220a import Agilent33220A
+
+    server = subprocess.Popen(
+        [str(HELIXLAB), "sim-instrument", "33220a", "--port", "0"],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        banner = server.stderr.readline()
+        resource = re.search(r"TCPIP0::\S+::SOCKET", banner).group(0)
+        generator = Agilent33220A(resource)
+        assert "33220A" in generator.open()
+        generator.close()
+    finally:
+        server.send_signal(signal.SIGINT)
+        assert server.wait(timeout=10) == 0
+    with sockets.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        done = helixlab("sim-instrument", "33220a", "--port", str(busy.getsockname()[1]))
+    assert done.returncode == 2
+    assert "cannot listen" in done.stderr

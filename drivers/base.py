@@ -1,0 +1,255 @@
+"""What every instrument is, real or simulated: three protocols and the values they exchange.
+
+A driver never knows whether a real instrument or a simulated one is on the other side; the
+rig assembly chooses. Every instrument failure reaches the caller as an `InstrumentError`
+(`InstrumentTimeoutError`, `InstrumentDisconnectedError`), with the vendor's exception as its cause.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+TAU = 2.0 * math.pi
+
+
+class InstrumentError(RuntimeError):
+    """An instrument refused, failed or reported an error; the message says which and why."""
+
+
+class InstrumentTimeoutError(InstrumentError):
+    """The instrument did not answer in time."""
+
+
+class InstrumentDisconnectedError(InstrumentError):
+    """The instrument is gone (unplugged, powered off, connection closed)."""
+
+
+# --- coil output -------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class AxisSine:
+    """One analog output: amplitude_v · sin(carrier + phase_rad) + offset_v, in DAQ volts."""
+
+    amplitude_v: float = 0.0
+    frequency_hz: float = 0.0
+    phase_rad: float = 0.0
+    offset_v: float = 0.0
+
+    @property
+    def peak_v(self) -> float:
+        return abs(self.offset_v) + abs(self.amplitude_v)
+
+    def scaled(self, factor: float) -> AxisSine:
+        return AxisSine(
+            self.amplitude_v * factor, self.frequency_hz, self.phase_rad, self.offset_v * factor
+        )
+
+
+def _zero() -> AxisSine:
+    return AxisSine()
+
+
+@dataclass(frozen=True)
+class CoilWaveform:
+    """The three outputs that drive the x, y and z coil pairs' amplifiers."""
+
+    x: AxisSine = field(default_factory=_zero)
+    y: AxisSine = field(default_factory=_zero)
+    z: AxisSine = field(default_factory=_zero)
+
+    @property
+    def axes(self) -> tuple[AxisSine, AxisSine, AxisSine]:
+        return (self.x, self.y, self.z)
+
+    def scaled(self, factor: float) -> CoilWaveform:
+        return CoilWaveform(*(axis.scaled(factor) for axis in self.axes))
+
+    @property
+    def is_zero(self) -> bool:
+        return all(axis.peak_v == 0.0 for axis in self.axes)
+
+
+class PhaseContinuousSines:
+    """The three outputs in time. Each axis has a running carrier whose phase never jumps:
+    an update changes amplitude, frequency, phase offset and DC offset from its start time on,
+    and the carrier continues from where it was. A rotating field keeps turning smoothly
+    through any number of updates; only a change of `phase_rad` moves it on purpose.
+    """
+
+    def __init__(self, start_s: float = 0.0) -> None:
+        self._waveform = CoilWaveform()
+        self._since_s = start_s
+        self._carrier_rad = np.zeros(3)  # at `_since_s`
+
+    @property
+    def waveform(self) -> CoilWaveform:
+        return self._waveform
+
+    @property
+    def since_s(self) -> float:
+        return self._since_s
+
+    def carrier_rad(self, at_s: float) -> NDArray[np.float64]:
+        """Each axis's carrier phase at `at_s` (not before the last update)."""
+        if at_s < self._since_s:
+            raise ValueError(f"{at_s} s is before the last update at {self._since_s} s")
+        omega = TAU * np.array([a.frequency_hz for a in self._waveform.axes])
+        result: NDArray[np.float64] = np.mod(
+            self._carrier_rad + omega * (at_s - self._since_s), TAU
+        )
+        return result
+
+    def update(self, waveform: CoilWaveform, at_s: float) -> None:
+        self._carrier_rad = self.carrier_rad(at_s)
+        self._waveform = waveform
+        self._since_s = at_s
+
+    def sample(self, times_s: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Output volts (3, n) at `times_s`, none before the last update."""
+        times = np.asarray(times_s, dtype=float)
+        if times.size and times.min() < self._since_s:
+            raise ValueError("cannot sample before the last update")
+        axes = self._waveform.axes
+        omega = TAU * np.array([a.frequency_hz for a in axes])[:, None]
+        phase = self._carrier_rad[:, None] + np.array([a.phase_rad for a in axes])[:, None]
+        amplitude = np.array([a.amplitude_v for a in axes])[:, None]
+        offset = np.array([a.offset_v for a in axes])[:, None]
+        result: NDArray[np.float64] = (
+            amplitude * np.sin(omega * (times - self._since_s) + phase) + offset
+        )
+        return result
+
+
+class CoilOutput(Protocol):
+    """Three hardware-timed analog outputs feeding the coil amplifiers."""
+
+    @property
+    def update_latency_s(self) -> float:
+        """Longest time from `apply` until the new waveform is at the outputs."""
+        ...
+
+    @property
+    def waveform(self) -> CoilWaveform:
+        """The waveform most recently applied (in force, or about to be)."""
+        ...
+
+    def start(self) -> None:
+        """Begin generating (zeros until a waveform is applied)."""
+        ...
+
+    def apply(self, waveform: CoilWaveform) -> None:
+        """Switch to `waveform`, phase-continuously, within `update_latency_s`."""
+        ...
+
+    def zero(self) -> None:
+        """Ramp every output to zero and hold it there, still generating."""
+        ...
+
+    def stop(self) -> None:
+        """Ramp to zero, write zeros and release the device. Safe to call twice."""
+        ...
+
+
+# --- function generator -----------------------------------------------------------------
+
+TriggerSource = Literal["IMM", "EXT", "BUS"]
+
+
+@dataclass(frozen=True)
+class BurstSettings:
+    """Triggered burst mode: `cycles` periods of the carrier, `rate_hz` bursts per second."""
+
+    cycles: int
+    rate_hz: float
+    phase_deg: float = 0.0
+    trigger_source: TriggerSource = "IMM"
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+@dataclass(frozen=True)
+class GeneratorSettings:
+    """A sine generator's complete output state, amplitude as Vpp into its 50 Ω load."""
+
+    frequency_hz: float
+    amplitude_vpp: float
+    offset_v: float = 0.0
+    burst: BurstSettings | None = None
+    output_on: bool = False
+
+    @property
+    def duty(self) -> float:
+        """Fraction of time the carrier is on: cycles × burst rate / frequency, 1 if continuous."""
+        if self.burst is None:
+            return 1.0
+        return self.burst.cycles * self.burst.rate_hz / self.frequency_hz
+
+
+class FunctionGenerator(Protocol):
+    def apply(self, settings: GeneratorSettings) -> GeneratorSettings:
+        """Make `settings` the generator's state; return what it reads back."""
+        ...
+
+    def read_settings(self) -> GeneratorSettings: ...
+
+    def output_off(self) -> None:
+        """Switch the output off. Always allowed, never refused."""
+        ...
+
+    def close(self) -> None: ...
+
+
+# --- camera ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One image: its number since the camera opened, its time, and 8-bit grey pixels."""
+
+    number: int
+    timestamp_s: float
+    image: NDArray[np.uint8]
+
+
+@dataclass(frozen=True)
+class Region:
+    """A pixel rectangle of the image (0-based: column x, row y, then width and height)."""
+
+    x: int
+    y: int
+    width: int
+    height: int
+
+    def __post_init__(self) -> None:
+        if self.x < 0 or self.y < 0 or self.width < 1 or self.height < 1:
+            raise ValueError(f"a region needs x, y ≥ 0 and a positive size, got {self}")
+
+    def crop(self, image: NDArray[np.uint8]) -> NDArray[np.uint8]:
+        return image[self.y : self.y + self.height, self.x : self.x + self.width]
+
+
+@dataclass(frozen=True)
+class CameraSettings:
+    """What the camera accepted (read back after opening)."""
+
+    width_px: int
+    height_px: int
+    fps: float
+
+
+class Camera(Protocol):
+    def open(self) -> CameraSettings: ...
+
+    def grab(self, timeout_s: float = 1.0) -> Frame:
+        """The next frame; `InstrumentTimeoutError` if none arrives in time."""
+        ...
+
+    def close(self) -> None: ...

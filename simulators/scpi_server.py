@@ -1,0 +1,126 @@
+"""A TCP server that puts a simulated SCPI instrument on the network, like the raw socket
+(port 5025) of a LAN instrument: one program message per line, answers on one line.
+
+Fault injection for reliability tests: `disconnect()` drops every connection and refuses new
+ones (an unplugged instrument), `freeze()` keeps connections but answers nothing (queries time
+out), `restore()` ends either. Errors the instrument itself reports are injected on the
+instrument (`push_error`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import socket
+import socketserver
+import threading
+from typing import Protocol
+
+POLL_S = 0.05  # how soon `stop` takes effect
+
+
+class Instrument(Protocol):
+    def execute(self, message: str) -> str | None: ...
+
+
+class _Handler(socketserver.StreamRequestHandler):
+    server: _Server
+
+    def handle(self) -> None:
+        if self.server.disconnected.is_set():
+            return
+        self.server.track(self.request, add=True)
+        try:
+            for raw in self.rfile:
+                if self.server.disconnected.is_set():
+                    return
+                if self.server.frozen.is_set():
+                    continue
+                answer = self.server.instrument.execute(raw.decode("ascii", "replace"))
+                if answer is not None:
+                    self.wfile.write(answer.encode("ascii") + b"\n")
+        except OSError:
+            return  # the peer or a fault closed the connection
+        finally:
+            self.server.track(self.request, add=False)
+
+
+class _Server(socketserver.ThreadingTCPServer):
+    daemon_threads = True
+    allow_reuse_address = True
+
+    def __init__(self, address: tuple[str, int], instrument: Instrument) -> None:
+        super().__init__(address, _Handler)
+        self.instrument = instrument
+        self.disconnected = threading.Event()
+        self.frozen = threading.Event()
+        self._clients: set[socket.socket] = set()
+        self._lock = threading.Lock()
+
+    def track(self, client: socket.socket, add: bool) -> None:
+        with self._lock:
+            (self._clients.add if add else self._clients.discard)(client)
+
+    def drop_clients(self) -> None:
+        with self._lock:
+            clients, self._clients = list(self._clients), set()
+        for client in clients:
+            with contextlib.suppress(OSError):  # already gone
+                client.shutdown(socket.SHUT_RDWR)
+            client.close()
+
+
+class ScpiServer:
+    """Serve `instrument` on host:port (port 0 picks a free one); a context manager."""
+
+    def __init__(self, instrument: Instrument, host: str = "127.0.0.1", port: int = 5025) -> None:
+        self.instrument = instrument
+        self._server = _Server((host, port), instrument)
+        self._thread = threading.Thread(target=self.serve_forever, name="scpi-server", daemon=True)
+
+    @property
+    def host(self) -> str:
+        return str(self._server.server_address[0])
+
+    @property
+    def port(self) -> int:
+        return int(self._server.server_address[1])
+
+    @property
+    def visa_resource(self) -> str:
+        return f"TCPIP0::{self.host}::{self.port}::SOCKET"
+
+    def start(self) -> ScpiServer:
+        self._thread.start()
+        return self
+
+    def serve_forever(self) -> None:
+        self._server.serve_forever(poll_interval=POLL_S)
+
+    def stop(self) -> None:
+        """Stop a server started with `start`."""
+        self._server.shutdown()
+        self.stop_listening()
+
+    def stop_listening(self) -> None:
+        """Close every connection and the listening socket."""
+        self._server.drop_clients()
+        self._server.server_close()
+
+    def __enter__(self) -> ScpiServer:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # --- faults --------------------------------------------------------------------------
+
+    def disconnect(self) -> None:
+        self._server.disconnected.set()
+        self._server.drop_clients()
+
+    def freeze(self) -> None:
+        self._server.frozen.set()
+
+    def restore(self) -> None:
+        self._server.disconnected.clear()
+        self._server.frozen.clear()
