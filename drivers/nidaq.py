@@ -1,0 +1,222 @@
+"""Coil output on an NI DAQ through the official `nidaqmx` package.
+
+One task, three analog output channels (±10 V) feeding the coil amplifiers' set-point inputs,
+hardware-timed and continuous, with regeneration off: a background thread computes short
+chunks of the three sines and writes them as the device consumes them. The buffer holds two
+chunks, so a write blocks until one has played; a new waveform therefore reaches the outputs
+within three chunks (the one playing, the one queued, the one being written) — the reported
+`update_latency_s`. `zero()` and `stop()` ramp the outputs down; `stop()` and every error path
+end with an on-demand write of 0 V to all three channels, so the coils are never left driven.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import nidaqmx
+import nidaqmx.errors
+import numpy as np
+from nidaqmx.constants import AcquisitionType, RegenerationMode
+from nidaqmx.stream_writers import AnalogMultiChannelWriter
+from numpy.typing import NDArray
+
+from drivers.base import CoilWaveform, InstrumentError, PhaseContinuousSines
+
+INSTALL_HINT = (
+    "NI-DAQmx is not installed on this computer. Install NI's NI-DAQmx driver to drive the "
+    "coils, or set `simulated = true` under [coils] in the configuration to use the simulated "
+    "coil output."
+)
+
+
+class NidaqCoilOutput:
+    def __init__(
+        self,
+        device: str = "Dev1",
+        channels: Sequence[str] = ("ao0", "ao1", "ao2"),
+        *,
+        rate_hz: float = 20_000.0,
+        chunk_s: float = 0.01,
+        ramp_s: float = 0.05,
+        range_v: float = 10.0,
+        task_factory: Callable[[], Any] = nidaqmx.Task,
+        writer_factory: Callable[..., Any] = AnalogMultiChannelWriter,
+    ) -> None:
+        if len(channels) != 3:
+            raise ValueError(f"the coil output needs three channels, got {list(channels)}")
+        self.physical_channels = [f"{device}/{c}" for c in channels]
+        self.rate_hz = rate_hz
+        self.chunk_samples = max(2, round(chunk_s * rate_hz))
+        self.ramp_s = ramp_s
+        self.ramp_samples = max(1, round(ramp_s * rate_hz))
+        self.range_v = range_v
+        self._task_factory = task_factory
+        self._writer_factory = writer_factory
+        self._lock = threading.Lock()
+        self._sines = PhaseContinuousSines()
+        self._requested = CoilWaveform()
+        self._ramp_start_sample: int | None = None
+        self._next_sample = 0
+        self._task: Any = None
+        self._writer: Any = None
+        self._thread: threading.Thread | None = None
+        self._running = threading.Event()
+        self._fault: BaseException | None = None
+
+    @property
+    def update_latency_s(self) -> float:
+        return 3 * self.chunk_samples / self.rate_hz
+
+    @property
+    def waveform(self) -> CoilWaveform:
+        with self._lock:
+            return self._requested
+
+    # --- lifecycle -------------------------------------------------------------------------
+
+    def start(self) -> None:
+        try:
+            task = self._task_factory()
+        except nidaqmx.errors.DaqNotFoundError as error:
+            raise InstrumentError(INSTALL_HINT) from error
+        except nidaqmx.errors.Error as error:
+            raise InstrumentError(f"cannot create the DAQ task: {error}") from error
+        self._task = task
+        try:
+            for channel in self.physical_channels:
+                task.ao_channels.add_ao_voltage_chan(
+                    channel, min_val=-self.range_v, max_val=self.range_v
+                )
+            task.timing.cfg_samp_clk_timing(
+                self.rate_hz,
+                sample_mode=AcquisitionType.CONTINUOUS,
+                samps_per_chan=2 * self.chunk_samples,
+            )
+            task.out_stream.regen_mode = RegenerationMode.DONT_ALLOW_REGENERATION
+            self._writer = self._writer_factory(task.out_stream, auto_start=False)
+            for _ in range(2):  # fill the buffer before the clock starts
+                self._writer.write_many_sample(self._next_chunk(), timeout=self._timeout_s)
+            task.start()
+        except nidaqmx.errors.Error as error:
+            self._fail(error)
+            raise InstrumentError(f"cannot start the coil output: {error}") from error
+        self._running.set()
+        self._thread = threading.Thread(target=self._stream, name="coil-output", daemon=True)
+        self._thread.start()
+
+    def apply(self, waveform: CoilWaveform) -> None:
+        self._raise_fault()
+        for name, axis in zip("xyz", waveform.axes, strict=True):
+            if axis.peak_v > self.range_v:
+                raise ValueError(
+                    f"{name}: {axis.peak_v:.6g} V peak exceeds the DAQ's ±{self.range_v} V range"
+                )
+        with self._lock:
+            self._requested = waveform
+            self._ramp_start_sample = None
+
+    def zero(self) -> None:
+        """Ramp down from the waveform in force over `ramp_s`, then hold 0 V."""
+        self._raise_fault()
+        with self._lock:
+            if self._ramp_start_sample is None and not self._requested.is_zero:
+                self._ramp_start_sample = self._next_sample
+            self._requested = CoilWaveform()
+
+    def stop(self) -> None:
+        if self._task is None:
+            return
+        if self._thread is not None and self._fault is None:
+            self.zero()
+            self._wait_for_ramp()
+            self._running.clear()
+            self._thread.join(timeout=5 * self.update_latency_s + self.ramp_s + 1.0)
+        self._shut_down()
+
+    # --- streaming -------------------------------------------------------------------------
+
+    @property
+    def _timeout_s(self) -> float:
+        return 10 * self.chunk_samples / self.rate_hz + 1.0
+
+    def _stream(self) -> None:
+        while self._running.is_set():
+            try:
+                self._writer.write_many_sample(self._next_chunk(), timeout=self._timeout_s)
+            except nidaqmx.errors.Error as error:
+                self._fail(error)
+                return
+
+    def _next_chunk(self) -> NDArray[np.float64]:
+        """The next chunk of samples (3, n), with whatever waveform is requested now."""
+        with self._lock:
+            n0 = self._next_sample
+            times = (n0 + np.arange(self.chunk_samples)) / self.rate_hz
+            start_s = n0 / self.rate_hz
+            if self._ramp_start_sample is not None:
+                data = self._sines.sample(times)
+                into_ramp = n0 + np.arange(self.chunk_samples) - self._ramp_start_sample
+                envelope = np.clip((self.ramp_samples - into_ramp) / self.ramp_samples, 0.0, 1.0)
+                data *= envelope
+                if envelope[-1] == 0.0:
+                    self._sines.update(CoilWaveform(), times[-1])
+                    self._ramp_start_sample = None
+            else:
+                if self._requested != self._sines.waveform:
+                    self._sines.update(self._requested, start_s)
+                data = self._sines.sample(times)
+            self._next_sample = n0 + self.chunk_samples
+        return np.ascontiguousarray(data)
+
+    def _wait_for_ramp(self) -> None:
+        """Until the ramp has been written (then the buffer plays it out before stop)."""
+        deadline = time.monotonic() + self.ramp_s + 5 * self.update_latency_s + 1.0
+        while time.monotonic() < deadline and self._fault is None:
+            with self._lock:
+                if self._ramp_start_sample is None and self._sines.waveform.is_zero:
+                    return
+            time.sleep(0.002)
+
+    # --- failures --------------------------------------------------------------------------
+
+    def _fail(self, error: BaseException) -> None:
+        """Zero the outputs, then make the fault visible (so its message is true when read)."""
+        self._running.clear()
+        self._shut_down()
+        self._fault = error
+
+    def _raise_fault(self) -> None:
+        if self._fault is not None:
+            raise InstrumentError(
+                f"the coil output stopped: {self._fault}; outputs were set to 0 V"
+            ) from self._fault
+
+    def _shut_down(self) -> None:
+        """Stop and release the streaming task, then write 0 V on demand."""
+        task, self._task = self._task, None
+        if task is not None:
+            # Already failing or stopping: the on-demand zero write below is what matters.
+            with contextlib.suppress(nidaqmx.errors.Error):
+                task.stop()
+            with contextlib.suppress(nidaqmx.errors.Error):
+                task.close()
+        self._write_zero_on_demand()
+
+    def _write_zero_on_demand(self) -> None:
+        try:
+            task = self._task_factory()
+        except nidaqmx.errors.Error:
+            return  # no driver or no device: nothing can be written
+        # If the device is gone, the amplifiers see no set-point either way.
+        with contextlib.suppress(nidaqmx.errors.Error):
+            for channel in self.physical_channels:
+                task.ao_channels.add_ao_voltage_chan(
+                    channel, min_val=-self.range_v, max_val=self.range_v
+                )
+            task.write([0.0, 0.0, 0.0], auto_start=True)
+        with contextlib.suppress(nidaqmx.errors.Error):
+            task.close()
