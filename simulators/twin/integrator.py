@@ -338,16 +338,19 @@ def advance(
 
     `brownian_factor` is √(2kT)·chol(M) (6×6) and `noise` holds standard normals (n_steps, 6);
     `noise` is empty when Brownian motion is off. Records (time, state, velocities, field at
-    the swimmer) start with the initial state; their arrays hold 1 + n_steps // record_every
-    rows. Returns the final state and the number of steps whose rotation the channel blocked.
+    the swimmer) hold the initial state, every `record_every`-th step and the last one:
+    1 + ceil(n_steps / record_every) rows. Returns the final state and the number of steps
+    whose rotation the channel blocked.
     """
     y = y0.copy()
     previous = np.empty(7)
     work = np.empty((5, 7))
     position = np.empty(3)
     blocked = 0
+    recorded = 0
     if record_every > 0:
         _record(model, t0, y, waveform, 0, rec_time, rec_state, rec_velocity, rec_field)
+        recorded = 1
     for i in range(n_steps):
         t = t0 + i * h
         hs = h / n_sub
@@ -375,16 +378,17 @@ def advance(
                 if not _fit(model, position, y[3:]):
                     position[:] = previous[:3]
             y[:3] = position
-        if record_every > 0 and (i + 1) % record_every == 0:
+        if record_every > 0 and ((i + 1) % record_every == 0 or i + 1 == n_steps):
             _record(
                 model,
                 t0 + (i + 1) * h,
                 y,
                 waveform,
-                (i + 1) // record_every,
+                recorded,
                 rec_time,
                 rec_state,
                 rec_velocity,
                 rec_field,
             )
+            recorded += 1
     return y, blocked

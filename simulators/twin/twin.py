@@ -10,6 +10,7 @@ does the same and returns the sampled trajectory.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -90,6 +91,17 @@ class Trajectory:
     wall_blocked_steps: int
 
 
+def _concatenate(parts: list[Trajectory]) -> Trajectory:
+    """Join consecutive trajectories, dropping each later part's repeated first sample."""
+    first, rest = parts[0], parts[1:]
+    fields = ("time_s", "position_m", "orientation", "velocity_m_s", "angular_velocity_rad_s")
+    joined = {
+        name: np.concatenate([getattr(first, name)] + [getattr(p, name)[1:] for p in rest])
+        for name in (*fields, "field_t")
+    }
+    return Trajectory(**joined, wall_blocked_steps=sum(p.wall_blocked_steps for p in parts))
+
+
 def axis_angle_quaternion(axis: FloatArray, angle_rad: float) -> FloatArray:
     """Unit quaternion (w, x, y, z) of a rotation by `angle_rad` about `axis`."""
     unit = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
@@ -140,8 +152,8 @@ class Twin:
                 head_chain(swimmer.head, swimmer.head_centre_m, swimmer.head_material)
             )
         self._model = self._build_model()
-        self._currents = CoilCurrents()
-        self._waveform = self._currents.as_array()
+        self._pending: list[tuple[float, CoilCurrents]] = []
+        self._switch_currents(CoilCurrents())
         self._acoustic: AcousticField | None = None
         start = np.array(config.coils.centre_m, dtype=float) if position_m is None else position_m
         q = np.array([1.0, 0.0, 0.0, 0.0]) if orientation is None else orientation
@@ -225,7 +237,17 @@ class Twin:
 
     # --- inputs -------------------------------------------------------------------------
 
-    def set_coil_currents(self, currents: CoilCurrents) -> None:
+    def set_coil_currents(self, currents: CoilCurrents, at_s: float | None = None) -> None:
+        """Coil currents from now on, or from a later time `at_s` (a device's latency):
+        integration stops there to switch. A change supersedes those pending after it."""
+        if at_s is None or at_s <= self._time_s:
+            self._pending = []
+            self._switch_currents(currents)
+            return
+        self._pending = [(t, c) for t, c in self._pending if t < at_s]
+        self._pending.append((at_s, currents))
+
+    def _switch_currents(self, currents: CoilCurrents) -> None:
         self._currents = currents
         self._waveform = currents.as_array()
 
@@ -301,26 +323,46 @@ class Twin:
         )  # fmt: skip
 
     def advance(self, duration_s: float) -> None:
-        """Integrate for `duration_s` under the present inputs."""
-        self._integrate(duration_s, 0)
+        """Integrate for `duration_s` under the inputs in force (and those scheduled)."""
+        self._check_duration(duration_s)
+        for segment_s in self._segments(duration_s):
+            self._integrate(segment_s, 0)
 
     def record(self, duration_s: float, every: int = 1) -> Trajectory:
-        """Integrate for `duration_s`, sampling the start and every `every`-th step after it."""
+        """Integrate for `duration_s`, sampling the start, every `every`-th step, the end, and
+        the instants where a scheduled input takes over."""
         if every < 1:
             raise ValueError(f"record every ≥ 1 step, got {every}")
-        trajectory = self._integrate(duration_s, every)
-        if trajectory is None:
+        self._check_duration(duration_s)
+        if duration_s == 0.0:
             raise ValueError("cannot record a trajectory of zero duration")
-        return trajectory
+        parts = [self._integrate(segment_s, every) for segment_s in self._segments(duration_s)]
+        return _concatenate([p for p in parts if p is not None])
 
-    def _integrate(self, duration_s: float, every: int) -> Trajectory | None:
+    @staticmethod
+    def _check_duration(duration_s: float) -> None:
         if not duration_s >= 0:
             raise ValueError(f"cannot advance by {duration_s} s")
+
+    def _segments(self, duration_s: float) -> Iterator[float]:
+        """Durations between scheduled input changes, switching inputs between them."""
+        end_s = self._time_s + duration_s
+        while self._pending and self._pending[0][0] < end_s:
+            at_s, currents = self._pending.pop(0)
+            if at_s > self._time_s:
+                yield at_s - self._time_s
+            self._time_s = at_s  # exact, whatever the rounding of the segment sum
+            self._switch_currents(currents)
+        if end_s > self._time_s:
+            yield end_s - self._time_s
+        self._time_s = end_s
+
+    def _integrate(self, duration_s: float, every: int) -> Trajectory | None:
         if duration_s == 0.0:
             return None
         n_steps = max(1, math.ceil(duration_s / self.config.time_step_s - 1e-9))
         h = duration_s / n_steps
-        n_rec = 1 + n_steps // every if every > 0 else 0
+        n_rec = 1 + math.ceil(n_steps / every) if every > 0 else 0
         rec_time = np.zeros(n_rec)
         rec_state = np.zeros((n_rec, 7))
         rec_velocity = np.zeros((n_rec, 6))

@@ -265,3 +265,16 @@ def test_bad_durations_are_refused():
         twin.advance(-1.0)
     with pytest.raises(ValueError, match="zero duration"):
         twin.record(0.0)
+
+
+def test_scheduled_inputs_switch_exactly_when_asked():
+    twin = Twin(_config())
+    currents = rotating_field_currents(UNIFORM, 5e-3, 10.0)
+    twin.set_coil_currents(currents, at_s=0.0537)
+    trajectory = twin.record(0.1, every=5)
+    assert np.isclose(trajectory.time_s, 0.0537, rtol=0, atol=1e-15).any()  # the switch
+    before = trajectory.time_s <= 0.0537 + 1e-15  # that sample still has the old input
+    assert np.all(trajectory.field_t[before] == 0.0)
+    assert np.all(np.linalg.norm(trajectory.field_t[~before], axis=1) == pytest.approx(5e-3))
+    assert np.all(np.diff(trajectory.time_s) > 0)
+    assert twin.state.time_s == pytest.approx(0.1, abs=1e-15)

@@ -1,0 +1,182 @@
+"""The simulated coil output: the NI DAQ's three outputs and the three current amplifiers,
+as the twin feels them.
+
+It implements the same `CoilOutput` protocol as `drivers.nidaq.NidaqCoilOutput` and fails the
+way it does: the same checks (three channels, ±10 V, the device's sample-rate range), the same
+latency (three chunks) and, when faults are injected, the same `InstrumentError`s carrying the
+real `nidaqmx` error types. A waveform takes effect in the twin one latency after `apply`,
+continuing each carrier's phase exactly as the hardware stream does.
+
+Amplifier model (Maxon ADS 50/5 in current mode): current = gain × set-point volts, through a
+first-order lag of time constant τ (the current loop with the coil's inductance), in steady
+state: amplitude / √(1 + (ωτ)²), phase −atan(ωτ). At its current limit the amplifier clips;
+that is modelled as a limiter on the sine's peak (the guard in front never lets it happen).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+import nidaqmx.errors
+from nidaqmx.error_codes import DAQmxErrors
+
+from drivers.base import TAU, AxisSine, CoilWaveform, InstrumentError, PhaseContinuousSines
+from simulators.twin.coils import CoilCurrents
+from simulators.twin.twin import Twin
+
+RAMP_STEPS = 5
+
+
+@dataclass(frozen=True)
+class AmplifierModel:
+    gain_a_per_v: float = 0.5  # ±10 V set-point → ±5 A
+    current_limit_a: float = 5.0
+    time_constant_s: float = 0.5e-3
+
+    def response(self, axis: AxisSine) -> tuple[float, float, float, bool]:
+        """Current amplitude (A), phase lag (rad), offset (A), and whether it clipped."""
+        omega_tau = TAU * axis.frequency_hz * self.time_constant_s
+        amplitude = self.gain_a_per_v * axis.amplitude_v / math.hypot(1.0, omega_tau)
+        offset = self.gain_a_per_v * axis.offset_v
+        peak = abs(amplitude) + abs(offset)
+        clipped = peak > self.current_limit_a
+        if clipped:
+            amplitude, offset = (v * self.current_limit_a / peak for v in (amplitude, offset))
+        return amplitude, math.atan(omega_tau), offset, clipped
+
+
+class CoilFault(Enum):
+    UNDERFLOW = "underflow"  # the stream ran dry: the device stopped generating
+    DISCONNECT = "disconnect"  # the device was unplugged
+    TIMEOUT = "timeout"  # writes block: no buffer space ever frees
+
+
+_FAULT_ERRORS = {
+    CoilFault.UNDERFLOW: lambda: nidaqmx.errors.DaqWriteError(
+        "The generation has stopped to prevent the regeneration of old samples.",
+        DAQmxErrors.GEN_STOPPED_TO_PREVENT_REGEN_OF_OLD_SAMPLES,
+        0,
+    ),
+    CoilFault.DISCONNECT: lambda: nidaqmx.errors.DaqError(
+        "Device has been removed from the system.", DAQmxErrors.DEVICE_REMOVED
+    ),
+    CoilFault.TIMEOUT: lambda: nidaqmx.errors.DaqWriteError(
+        "Some or all of the samples to write could not be written to the buffer yet.",
+        DAQmxErrors.SAMPLES_CAN_NOT_YET_BE_WRITTEN,
+        0,
+    ),
+}
+
+
+class SimulatedCoilOutput:
+    def __init__(
+        self,
+        twin: Twin,
+        amplifiers: tuple[AmplifierModel, AmplifierModel, AmplifierModel] = (
+            AmplifierModel(),
+            AmplifierModel(),
+            AmplifierModel(),
+        ),
+        *,
+        channels: int = 3,
+        rate_hz: float = 20_000.0,
+        chunk_s: float = 0.01,
+        ramp_s: float = 0.05,
+        range_v: float = 10.0,
+        max_rate_hz: float = 333_000.0,
+    ) -> None:
+        self.twin = twin
+        self.amplifiers = amplifiers
+        self.channels = channels
+        self.rate_hz = rate_hz
+        self.chunk_samples = max(2, round(chunk_s * rate_hz))
+        self.ramp_s = ramp_s
+        self.range_v = range_v
+        self.max_rate_hz = max_rate_hz
+        self.clipped = False  # the amplifiers have hit their current limit since start
+        self._sines = PhaseContinuousSines()
+        self._requested = CoilWaveform()
+        self._running = False
+        self._fault: BaseException | None = None
+
+    @property
+    def update_latency_s(self) -> float:
+        return 3 * self.chunk_samples / self.rate_hz
+
+    @property
+    def waveform(self) -> CoilWaveform:
+        return self._requested
+
+    def start(self) -> None:
+        if self.channels != 3:
+            raise ValueError(f"the coil output needs three channels, got {self.channels}")
+        if not 0 < self.rate_hz <= self.max_rate_hz:
+            error = nidaqmx.errors.DaqError(
+                f"Requested value is not a supported value for this property. "
+                f"Property: SampClkRate, requested: {self.rate_hz}, maximum: {self.max_rate_hz}",
+                DAQmxErrors.INVALID_ATTRIBUTE_VALUE,
+            )
+            raise InstrumentError(f"cannot start the coil output: {error}") from error
+        self._sines = PhaseContinuousSines(self.twin.state.time_s)
+        self._running = True
+        self._fault = None
+
+    def apply(self, waveform: CoilWaveform) -> None:
+        self._raise_fault()
+        for name, axis in zip("xyz", waveform.axes, strict=True):
+            if axis.peak_v > self.range_v:
+                raise ValueError(
+                    f"{name}: {axis.peak_v:.6g} V peak exceeds the DAQ's ±{self.range_v} V range"
+                )
+        self._requested = waveform
+        if self._running:
+            self._schedule(waveform, self.twin.state.time_s + self.update_latency_s)
+
+    def zero(self) -> None:
+        """Ramp down over `ramp_s` (in a few steps), then hold zero."""
+        self._raise_fault()
+        if self._running and not self._requested.is_zero:
+            start_s = self.twin.state.time_s + self.update_latency_s
+            for k in range(1, RAMP_STEPS + 1):
+                factor = 1.0 - k / RAMP_STEPS
+                at_s = start_s + (k - 0.5) * self.ramp_s / RAMP_STEPS
+                self._schedule(self._requested.scaled(factor), at_s)
+        self._requested = CoilWaveform()
+
+    def stop(self) -> None:
+        """Ramp to zero (in the twin's time, like the hardware's buffer playing out)."""
+        if self._running and self._fault is None:
+            self.zero()
+        self._running = False
+
+    def inject(self, fault: CoilFault) -> None:
+        """The device fails now: outputs drop to zero, the next call reports the error."""
+        self._fault = _FAULT_ERRORS[fault]()
+        self._running = False
+        self._zero_now()
+
+    def _zero_now(self) -> None:
+        self.twin.set_coil_currents(CoilCurrents())
+
+    def _raise_fault(self) -> None:
+        if self._fault is not None:
+            raise InstrumentError(
+                f"the coil output stopped: {self._fault}; outputs were set to 0 V"
+            ) from self._fault
+
+    def _schedule(self, waveform: CoilWaveform, at_s: float) -> None:
+        """Continue the carriers into `waveform` at `at_s` and hand the twin its currents."""
+        self._sines.update(waveform, at_s)
+        carrier = self._sines.carrier_rad(at_s)
+        rows: list[tuple[float, float, float, float]] = []
+        for k, (axis, amplifier) in enumerate(zip(waveform.axes, self.amplifiers, strict=True)):
+            current, lag, dc, clipped = amplifier.response(axis)
+            self.clipped = self.clipped or clipped
+            # sin(carrier + phase − lag) with the carrier at `at_s`, as a sine of absolute time.
+            absolute_phase = carrier[k] + axis.phase_rad - lag - TAU * axis.frequency_hz * at_s
+            rows.append((current, axis.frequency_hz, absolute_phase, dc))
+        x, y, z = rows
+        currents = CoilCurrents(*((x[i], y[i], z[i]) for i in range(4)))
+        self.twin.set_coil_currents(currents, at_s=at_s)
