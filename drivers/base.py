@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal, Protocol
+from typing import Literal, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 TAU = 2.0 * math.pi
+PixelT = TypeVar("PixelT", bound=np.generic)
 
 
 class InstrumentError(RuntimeError):
@@ -232,7 +233,8 @@ class Region:
         if self.x < 0 or self.y < 0 or self.width < 1 or self.height < 1:
             raise ValueError(f"a region needs x, y ≥ 0 and a positive size, got {self}")
 
-    def crop(self, image: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    def crop(self, image: NDArray[PixelT]) -> NDArray[PixelT]:
+        """The region of an image, as a view (writing to it writes to the image)."""
         return image[self.y : self.y + self.height, self.x : self.x + self.width]
 
 

@@ -1,0 +1,111 @@
+"""The simulated camera: each grab advances the twin by one frame period and draws it.
+
+This is where simulated time moves. Before each frame it calls `before_frame(t)` (the rig uses
+it to hand the twin the transducer's state), then advances the twin, then renders. With
+`pace=None` frames come as fast as the CPU allows (virtual time, deterministic for a seed);
+a `pace(t)` that sleeps until the frame's due time runs it at the frame rate.
+
+Faults, for reliability tests: `drop_frames(n)` loses the next n frames (their numbers and
+time pass), `freeze()` makes grabs time out, `disconnect()` makes them fail, `restore()`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from drivers.base import (
+    CameraSettings,
+    Frame,
+    InstrumentDisconnectedError,
+    InstrumentError,
+    InstrumentTimeoutError,
+)
+from simulators.renderer import CameraLayout, RenderStyle, render, swimmer_outline
+from simulators.twin.twin import Twin
+
+
+class SimulatedCamera:
+    def __init__(
+        self,
+        twin: Twin,
+        layout: CameraLayout | None = None,
+        style: RenderStyle | None = None,
+        *,
+        fps: float = 30.0,
+        seed: int = 0,
+        before_frame: Callable[[float], None] | None = None,
+        pace: Callable[[float], None] | None = None,
+    ) -> None:
+        if not fps > 0:
+            raise ValueError(f"frame rate must be positive, got {fps}")
+        self.twin = twin
+        self.layout = layout or CameraLayout()
+        self.style = style or RenderStyle()
+        self.fps = fps
+        self._rng = np.random.default_rng(seed)
+        self._before_frame = before_frame
+        self._pace = pace
+        self._number = -1
+        self._open = False
+        self._to_drop = 0
+        self._frozen = False
+        self._disconnected = False
+
+    def open(self) -> CameraSettings:
+        if self._disconnected:
+            raise InstrumentDisconnectedError("the simulated camera is disconnected")
+        self._open = True
+        return CameraSettings(self.layout.width_px, self.layout.height_px, self.fps)
+
+    def close(self) -> None:
+        self._open = False
+
+    def grab(self, timeout_s: float = 1.0) -> Frame:
+        if not self._open:
+            raise InstrumentError("grab on a closed camera; open it first")
+        if self._disconnected:
+            raise InstrumentDisconnectedError("the simulated camera is disconnected")
+        if self._frozen:
+            raise InstrumentTimeoutError(f"no frame from the simulated camera in {timeout_s} s")
+        while True:
+            self._expose()
+            if self._to_drop == 0:
+                break
+            self._to_drop -= 1
+        state = self.twin.state
+        channel = self.twin.config.channel
+        image = render(
+            swimmer_outline(self.twin.config.swimmer, state),
+            self.layout,
+            self.style,
+            self._rng,
+            channel_radius_m=None if channel is None else channel.radius_m,
+        )
+        return Frame(self._number, state.time_s, image)
+
+    def _expose(self) -> None:
+        """One frame period of the world."""
+        start_s = self.twin.state.time_s
+        if self._before_frame is not None:
+            self._before_frame(start_s)
+        if self._pace is not None:
+            self._pace(start_s + 1.0 / self.fps)
+        self.twin.advance(1.0 / self.fps)
+        self._number += 1
+
+    # --- faults ----------------------------------------------------------------------------
+
+    def drop_frames(self, count: int) -> None:
+        self._to_drop += count
+
+    def freeze(self) -> None:
+        self._frozen = True
+
+    def disconnect(self) -> None:
+        self._disconnected = True
+
+    def restore(self) -> None:
+        self._frozen = False
+        self._disconnected = False

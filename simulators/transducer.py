@@ -1,0 +1,47 @@
+"""From the function generator's output connector to the pressure in the channel.
+
+Generator → RF power amplifier (fixed gain in dB, 50 Ω input, saturating at a maximum output)
+→ immersed transducer (pressure per volt, from the hydrophone calibration: 162.5 and 650 kPa
+at 50 and 200 V, 3.25 kPa/V) → the twin's `AcousticField`. Only a sine drives the transducer
+as modelled; triggered bursts count when triggered internally (`TRIG:SOUR IMM`), at the
+generator's burst period. Bursts that wait for external or bus triggers, gated bursts and other
+waveforms are not modelled and leave the channel silent.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from simulators.agilent33220a import GeneratorOutput
+from simulators.twin.acoustics import AcousticField, Burst, Wave
+
+
+@dataclass(frozen=True)
+class AcousticChain:
+    rf_gain_db: float = 55.0
+    rf_input_ohm: float = 50.0
+    rf_max_output_vpp: float = 400.0
+    pressure_pa_per_v: float = 3.25e3
+    wave: Wave = "standing"
+
+    def transducer_vpp(self, output: GeneratorOutput) -> float:
+        gain = math.pow(10.0, self.rf_gain_db / 20.0)
+        return min(output.vpp_into(self.rf_input_ohm) * gain, self.rf_max_output_vpp)
+
+    def field(self, output: GeneratorOutput) -> AcousticField | None:
+        """The acoustic field this generator output makes, or None for silence."""
+        if not output.output_on or output.function != "SIN":
+            return None
+        burst = None
+        if output.burst_on:
+            internal = output.burst_mode == "TRIG" and output.trigger_source == "IMM"
+            if not internal or math.isinf(output.burst_cycles):
+                return None
+            burst = Burst(int(output.burst_cycles), 1.0 / output.burst_period_s)
+        return AcousticField(
+            frequency_hz=output.frequency_hz,
+            pressure_amplitude_pa=self.pressure_pa_per_v * self.transducer_vpp(output),
+            wave=self.wave,
+            burst=burst,
+        )
