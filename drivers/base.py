@@ -77,10 +77,14 @@ class CoilWaveform:
 
 
 class PhaseContinuousSines:
-    """The three outputs in time. Each axis has a running carrier whose phase never jumps:
-    an update changes amplitude, frequency, phase offset and DC offset from its start time on,
-    and the carrier continues from where it was. A rotating field keeps turning smoothly
-    through any number of updates; only a change of `phase_rad` moves it on purpose.
+    """The three outputs in time, each `amplitude sin(carrier + phase_rad) + offset`.
+
+    Two rules. Carriers never jump: an update changes amplitude, frequency, phase offset and
+    DC offset from its start time on, and each running carrier continues from where it was,
+    so a rotating field keeps turning smoothly through any number of updates. And axes that
+    share a frequency share one carrier, so their relative phase is exactly the difference of
+    their `phase_rad` — whatever the history (an idle axis that joins a rotation takes the
+    running axes' carrier).
     """
 
     def __init__(self, start_s: float = 0.0) -> None:
@@ -107,7 +111,14 @@ class PhaseContinuousSines:
         return result
 
     def update(self, waveform: CoilWaveform, at_s: float) -> None:
-        self._carrier_rad = self.carrier_rad(at_s)
+        carrier = self.carrier_rad(at_s)
+        running = [a.amplitude_v != 0.0 for a in self._waveform.axes]
+        frequencies = [a.frequency_hz for a in waveform.axes]
+        for k, frequency in enumerate(frequencies):
+            group = [j for j, f in enumerate(frequencies) if f == frequency]
+            leader = next((j for j in group if running[j]), group[0])
+            carrier[k] = carrier[leader]
+        self._carrier_rad = carrier
         self._waveform = waveform
         self._since_s = at_s
 

@@ -185,7 +185,7 @@ class CoilSet:
     pairs: tuple[HelmholtzPair, HelmholtzPair, HelmholtzPair] = field(
         default_factory=_default_pairs
     )
-    centre_m: tuple[float, float, float] = (0.025, 0.0, 0.0)
+    centre_m: tuple[float, float, float] = (0.009, 0.0, 0.0)  # mid-view of the lab's camera
     uniform: bool = False
 
     @property

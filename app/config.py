@@ -1,0 +1,188 @@
+"""The rig's configuration: one TOML file, validated by pydantic models.
+
+Every field has a default, and the defaults are the simulated rig, so no file at all runs the
+simulated rig; `simulated = true` per instrument swaps in its twin. Units are in every name.
+A misspelt or unknown key is an error, not a silent default.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+Positive = Annotated[float, Field(gt=0)]
+
+
+class Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class CoilAxisConfig(Model):
+    turns: Positive
+    radius_mm: Positive
+    amplifier_a_per_v: Positive = 0.5  # Maxon ADS 50/5: calibrate on the unit
+    current_limit_a: Positive = 5.0  # the amplifier's continuous current
+    time_constant_ms: Annotated[float, Field(ge=0)] = 0.5
+    daq_channel: str
+
+
+class CoilsConfig(Model):
+    simulated: bool = True
+    x: CoilAxisConfig = CoilAxisConfig(turns=45, radius_mm=40, daq_channel="ao0")
+    y: CoilAxisConfig = CoilAxisConfig(turns=62, radius_mm=55, daq_channel="ao1")
+    z: CoilAxisConfig = CoilAxisConfig(turns=78, radius_mm=70, daq_channel="ao2")
+    centre_mm: tuple[float, float, float] = (9.0, 0.0, 0.0)
+    uniform_field: bool = False  # simulation: ideal coils instead of the field map
+
+    @property
+    def axes(self) -> tuple[CoilAxisConfig, CoilAxisConfig, CoilAxisConfig]:
+        return (self.x, self.y, self.z)
+
+
+class DaqConfig(Model):
+    device: str = "Dev1"
+    rate_hz: Positive = 20_000.0
+    chunk_ms: Positive = 10.0
+    ramp_ms: Positive = 50.0
+    range_v: Positive = 10.0
+
+
+class GeneratorConfig(Model):
+    simulated: bool = True
+    visa_resource: str = "TCPIP0::192.168.1.10::5025::SOCKET"  # unused when simulated
+    timeout_s: Positive = 2.0
+    load_ohm: Positive = 50.0  # the RF amplifier's input
+
+
+class RfAmplifierConfig(Model):
+    gain_db: float = 55.0  # ENI A-150, nominal: calibrate
+    max_input_vpp: Positive = 1.0
+    max_output_vpp: Positive = 400.0  # where it saturates (simulation)
+    input_ohm: Positive = 50.0
+
+
+class TransducerProfile(Model):
+    centre_frequency_hz: Positive
+    band_hz: tuple[Positive, Positive]
+    max_vpp: Positive
+    burst_cycles: int
+    burst_rate_hz: Positive
+
+
+TRANSDUCERS: dict[str, TransducerProfile] = {
+    "V384-N-SU": TransducerProfile(
+        centre_frequency_hz=3.5e6, band_hz=(2.0e6, 5.0e6), max_vpp=200.0,
+        burst_cycles=5, burst_rate_hz=5e3,
+    ),
+    "A327-SU": TransducerProfile(
+        centre_frequency_hz=10e6, band_hz=(7.0e6, 13.0e6), max_vpp=300.0,
+        burst_cycles=3, burst_rate_hz=5e3,
+    ),
+}  # fmt: skip
+
+
+class TransducerConfig(Model):
+    profile: Literal["V384-N-SU", "A327-SU"] = "V384-N-SU"
+    pressure_kpa_per_v: Positive = 3.25  # hydrophone: 162.5 kPa at 50 V, 650 kPa at 200 V
+    wave: Literal["standing", "travelling"] = "standing"  # simulation
+
+    @property
+    def spec(self) -> TransducerProfile:
+        return TRANSDUCERS[self.profile]
+
+
+class CameraConfig(Model):
+    backend: Literal["simulated", "opencv", "basler"] = "simulated"
+    source: int | str = 0  # opencv: device index, video file or URL
+    serial: str | None = None  # basler: None takes the first camera
+    width_px: Annotated[int, Field(gt=0)] = 575
+    height_px: Annotated[int, Field(gt=0)] = 740
+    fps: Positive = 30.0
+    mm_per_px: Positive = 0.0317
+    roi_xy: tuple[int, int, int, int] = (0, 0, 575, 284)  # x, y, width, height (0-based)
+    roi_xz: tuple[int, int, int, int] = (0, 475, 575, 264)
+    x_origin_mm: float = 0.0
+    y_sign: Literal[1, -1] = 1
+    z_sign: Literal[1, -1] = -1  # the mirror flips the x–z view
+    noise_grey: Annotated[float, Field(ge=0)] = 3.0  # simulation
+    blur_px: Annotated[float, Field(ge=0)] = 0.8  # simulation
+
+
+class SwimmerConfig(Model):
+    pitch_mm: Positive = 1.0
+    amplitude_mm: Positive = 0.4
+    filament_diameter_mm: Positive = 0.2
+    turns: Positive = 4.0
+    handedness: Literal["right", "left"] = "right"
+    head: bool = True
+    head_diameter_mm: Positive = 0.8
+    head_length_mm: Positive = 1.5
+    tail_material: str = "resin"
+    head_material: str = "ndfeb"
+    moment_am2: Positive = 6e-4
+    moment_angle_deg: float = 0.0
+
+
+class FluidConfig(Model):
+    name: str = "glycerol"
+    viscosity_pa_s: Positive | None = None  # default: the fluid's own
+
+
+class ChannelConfig(Model):
+    diameter_mm: Positive = 3.0
+    swirl_rad_s: float = 0.0
+    poiseuille_mm_s: float = 0.0
+
+
+class LimitsConfig(Model):
+    """Limits beyond each instrument's own (coil currents, DAQ range, RF input, transducer)."""
+
+    field_max_mt: Positive = 10.0
+    transducer_power_max_mw: Positive = 125.0  # manufacturer guidance
+    transducer_impedance_ohm: Positive = 50.0
+
+
+class RigConfig(Model):
+    seed: int = 0
+    time_step_ms: Positive = 2.0  # the twin's largest integration step
+    coils: CoilsConfig = CoilsConfig()
+    daq: DaqConfig = DaqConfig()
+    generator: GeneratorConfig = GeneratorConfig()
+    rf_amplifier: RfAmplifierConfig = RfAmplifierConfig()
+    transducer: TransducerConfig = TransducerConfig()
+    camera: CameraConfig = CameraConfig()
+    swimmer: SwimmerConfig = SwimmerConfig()
+    fluid: FluidConfig = FluidConfig()
+    channel: ChannelConfig = ChannelConfig()
+    limits: LimitsConfig = LimitsConfig()
+
+    @model_validator(mode="after")
+    def _regions_fit_the_image(self) -> RigConfig:
+        c = self.camera
+        for name, (x, y, w, h) in (("roi_xy", c.roi_xy), ("roi_xz", c.roi_xz)):
+            if x < 0 or y < 0 or w < 1 or h < 1 or x + w > c.width_px or y + h > c.height_px:
+                size = f"{c.width_px}×{c.height_px}"
+                raise ValueError(f"camera.{name} {[x, y, w, h]} does not fit the {size} image")
+        return self
+
+
+def load_config(path: Path | None = None) -> RigConfig:
+    """The configuration in `path`, or the simulated rig's defaults without one."""
+    if path is None:
+        return RigConfig()
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as error:
+        raise ValueError(f"cannot read the configuration {path}: {error.strerror}") from None
+    except tomllib.TOMLDecodeError as error:
+        raise ValueError(f"{path} is not valid TOML: {error}") from None
+    try:
+        return RigConfig.model_validate(data)
+    except ValidationError as error:
+        problems = "; ".join(
+            f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in error.errors()
+        )
+        raise ValueError(f"{path}: {problems}") from None

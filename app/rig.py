@@ -1,0 +1,246 @@
+"""Assembling the rig from its configuration: real instruments or their simulated twins.
+
+Every output goes through the limits guard (`app.limits`); nothing else holds an unguarded
+instrument. A simulated function generator is the SCPI simulator on loopback, reached with the
+real 33220A driver over pyvisa-py — the same path as the lab's instrument. The simulated coil
+output, generator and camera share one physics twin; the camera moves it in time, handing it
+the transducer's state before each frame.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from app.config import RigConfig
+from app.limits import CoilLimits, GeneratorLimits, GuardedCoilOutput, GuardedFunctionGenerator
+from drivers.agilent33220a import Agilent33220A
+from drivers.base import Camera, CoilOutput, Region
+from simulators.agilent33220a import Agilent33220A as SimulatedGenerator
+from simulators.agilent33220a import GeneratorOutput
+from simulators.camera import SimulatedCamera
+from simulators.coil_output import AmplifierModel, SimulatedCoilOutput
+from simulators.renderer import CameraLayout, RenderStyle
+from simulators.scpi_server import ScpiServer
+from simulators.transducer import AcousticChain
+from simulators.twin.channel import Channel
+from simulators.twin.coils import CoilSet, HelmholtzPair
+from simulators.twin.geometry import Head, Helix, Swimmer
+from simulators.twin.materials import fluid, solid
+from simulators.twin.twin import Twin, TwinConfig
+
+MM = 1e-3
+
+
+def _pairs(config: RigConfig) -> tuple[HelmholtzPair, HelmholtzPair, HelmholtzPair]:
+    x, y, z = config.coils.axes
+    return (
+        HelmholtzPair(x.radius_mm * MM, x.turns),
+        HelmholtzPair(y.radius_mm * MM, y.turns),
+        HelmholtzPair(z.radius_mm * MM, z.turns),
+    )
+
+
+def twin_config(config: RigConfig) -> TwinConfig:
+    s = config.swimmer
+    swimmer = Swimmer(
+        helix=Helix(
+            s.pitch_mm * MM, s.amplitude_mm * MM, s.filament_diameter_mm * MM, s.turns,
+            s.handedness,
+        ),
+        head=Head(s.head_diameter_mm * MM, s.head_length_mm * MM) if s.head else None,
+        tail_material=solid(s.tail_material),
+        head_material=solid(s.head_material),
+        moment_am2=s.moment_am2,
+        moment_angle_rad=math.radians(s.moment_angle_deg),
+    )  # fmt: skip
+    medium = fluid(config.fluid.name)
+    if config.fluid.viscosity_pa_s is not None:
+        medium = medium.with_viscosity(config.fluid.viscosity_pa_s)
+    cx, cy, cz = config.coils.centre_mm
+    return TwinConfig(
+        swimmer=swimmer,
+        fluid=medium,
+        coils=CoilSet(_pairs(config), (cx * MM, cy * MM, cz * MM), config.coils.uniform_field),
+        channel=Channel(
+            radius_m=0.5 * config.channel.diameter_mm * MM,
+            swirl_rad_s=config.channel.swirl_rad_s,
+            poiseuille_max_m_s=config.channel.poiseuille_mm_s * MM,
+        ),
+        time_step_s=config.time_step_ms * MM,
+    )
+
+
+def coil_limits(config: RigConfig) -> CoilLimits:
+    x, y, z = config.coils.axes
+    gx, gy, gz = (pair.centre_gain_t_per_a for pair in _pairs(config))
+    return CoilLimits(
+        daq_range_v=config.daq.range_v,
+        amplifier_a_per_v=(x.amplifier_a_per_v, y.amplifier_a_per_v, z.amplifier_a_per_v),
+        current_limit_a=(x.current_limit_a, y.current_limit_a, z.current_limit_a),
+        tesla_per_a=(gx, gy, gz),
+        field_max_t=config.limits.field_max_mt * MM,
+    )
+
+
+def generator_limits(config: RigConfig) -> GeneratorLimits:
+    spec = config.transducer.spec
+    return GeneratorLimits(
+        rf_max_input_vpp=config.rf_amplifier.max_input_vpp,
+        rf_gain_db=config.rf_amplifier.gain_db,
+        transducer_max_vpp=spec.max_vpp,
+        transducer_band_hz=spec.band_hz,
+        power_max_w=config.limits.transducer_power_max_mw * MM,
+        impedance_ohm=config.limits.transducer_impedance_ohm,
+    )
+
+
+def camera_layout(config: RigConfig) -> CameraLayout:
+    c = config.camera
+    return CameraLayout(
+        width_px=c.width_px,
+        height_px=c.height_px,
+        mm_per_px=c.mm_per_px,
+        xy=Region(*c.roi_xy),
+        xz=Region(*c.roi_xz),
+        x_origin_mm=c.x_origin_mm,
+        y_sign=float(c.y_sign),
+        z_sign=float(c.z_sign),
+    )
+
+
+@dataclass
+class Rig:
+    config: RigConfig
+    coils: GuardedCoilOutput
+    generator: GuardedFunctionGenerator
+    camera: Camera
+    twin: Twin | None = None
+    simulated_generator: SimulatedGenerator | None = None  # for fault injection
+    _closers: contextlib.ExitStack = field(default_factory=contextlib.ExitStack)
+
+    def close(self) -> None:
+        """Transducer off, coils ramped to zero, everything released (in that order)."""
+        self._closers.close()
+
+    def __enter__(self) -> Rig:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def assemble(config: RigConfig, pace: Callable[[float], None] | None = None) -> Rig:
+    """Open every instrument, guarded; on any failure, close what was opened and re-raise."""
+    opened = contextlib.ExitStack()
+    try:
+        needs_twin = config.coils.simulated or config.camera.backend == "simulated"
+        twin = Twin(twin_config(config), seed=config.seed) if needs_twin else None
+
+        coils = GuardedCoilOutput(_coil_output(config, twin), coil_limits(config))
+        coils.start()
+        opened.callback(coils.stop)
+
+        simulated_generator = None
+        resource = config.generator.visa_resource
+        if config.generator.simulated:
+            simulated_generator = SimulatedGenerator()
+            server = ScpiServer(simulated_generator, port=0).start()
+            opened.callback(server.stop)
+            resource = server.visa_resource
+        driver = Agilent33220A(
+            resource, load_ohm=config.generator.load_ohm, timeout_s=config.generator.timeout_s
+        )
+        driver.open()
+        opened.callback(driver.close)
+        generator = GuardedFunctionGenerator(driver, generator_limits(config))
+
+        camera = _camera(config, twin, simulated_generator, pace)
+        camera.open()
+        opened.callback(camera.close)
+        opened.callback(generator.output_off)  # closing runs backwards: the transducer first
+    except BaseException:
+        opened.close()
+        raise
+    return Rig(config, coils, generator, camera, twin, simulated_generator, opened)
+
+
+def _coil_output(config: RigConfig, twin: Twin | None) -> CoilOutput:
+    d = config.daq
+    if config.coils.simulated:
+        if twin is None:
+            raise AssertionError("a simulated coil output needs the twin")
+        x, y, z = (
+            AmplifierModel(a.amplifier_a_per_v, a.current_limit_a, a.time_constant_ms * MM)
+            for a in config.coils.axes
+        )
+        return SimulatedCoilOutput(
+            twin, (x, y, z), rate_hz=d.rate_hz, chunk_s=d.chunk_ms * MM, ramp_s=d.ramp_ms * MM,
+            range_v=d.range_v,
+        )  # fmt: skip
+    from drivers.nidaq import NidaqCoilOutput  # real hardware only
+
+    return NidaqCoilOutput(
+        d.device,
+        [a.daq_channel for a in config.coils.axes],
+        rate_hz=d.rate_hz,
+        chunk_s=d.chunk_ms * MM,
+        ramp_s=d.ramp_ms * MM,
+        range_v=d.range_v,
+    )
+
+
+def _camera(
+    config: RigConfig,
+    twin: Twin | None,
+    generator: SimulatedGenerator | None,
+    pace: Callable[[float], None] | None,
+) -> Camera:
+    c = config.camera
+    if c.backend == "opencv":
+        from drivers.opencv_camera import OpenCVCamera
+
+        return OpenCVCamera(c.source, width_px=c.width_px, height_px=c.height_px, fps=c.fps)
+    if c.backend == "basler":
+        from drivers.basler import BaslerCamera
+
+        serial = c.serial or None  # empty in TOML: the first camera found
+        return BaslerCamera(serial, width_px=c.width_px, height_px=c.height_px, fps=c.fps)
+    if twin is None:
+        raise AssertionError("a simulated camera needs the twin")
+    return SimulatedCamera(
+        twin,
+        camera_layout(config),
+        RenderStyle(noise_sigma=c.noise_grey, blur_sigma_px=c.blur_px),
+        fps=c.fps,
+        seed=config.seed,
+        before_frame=_transducer_feed(config, twin, generator),
+        pace=pace,
+    )
+
+
+def _transducer_feed(
+    config: RigConfig, twin: Twin, generator: SimulatedGenerator | None
+) -> Callable[[float], None] | None:
+    """Before each frame, give the twin what the simulated generator's output makes."""
+    if generator is None:
+        return None
+    chain = AcousticChain(
+        rf_gain_db=config.rf_amplifier.gain_db,
+        rf_input_ohm=config.rf_amplifier.input_ohm,
+        rf_max_output_vpp=config.rf_amplifier.max_output_vpp,
+        pressure_pa_per_v=config.transducer.pressure_kpa_per_v * 1e3,
+        wave=config.transducer.wave,
+    )
+    previous: GeneratorOutput | None = None
+
+    def feed(_: float) -> None:
+        nonlocal previous
+        output = generator.output
+        if output != previous:  # the acoustic load is rebuilt only when the output changes
+            twin.set_acoustic(chain.field(output))
+            previous = output
+
+    return feed
