@@ -170,3 +170,19 @@ def test_sim_instrument_serves_a_33220a_until_interrupted():
         done = helixlab("sim-instrument", "33220a", "--port", str(busy.getsockname()[1]))
     assert done.returncode == 2
     assert "cannot listen" in done.stderr
+
+
+def test_check_rig_brings_the_simulated_rig_up_and_down():
+    out = run_json("check-rig")
+    assert out["coils"]["simulated"] is True
+    assert out["generator"]["output_on"] is False
+    assert out["camera"]["frame_shape_px"] == [740, 575]
+    assert 200 < out["camera"]["mean_grey"] < 240  # white plexiglass, a dark swimmer
+
+
+def test_check_rig_says_why_real_hardware_did_not_come_up():
+    done = helixlab(
+        "check-rig", "--config", str(Path(__file__).parents[2] / "config" / "lab.example.toml")
+    )
+    assert done.returncode == 2
+    assert "NI-DAQmx is not installed" in done.stderr  # this machine has no NI driver
