@@ -60,9 +60,9 @@ class CoilLimits:
             )
 
     def peak_field_t(self, waveform: CoilWaveform) -> float:
-        """max over time of |B| at the centre. Sampled over one common period when the axes
-        share a frequency (with a 1e-4 margin for the samples' spacing); otherwise the bound
-        √Σ(peak_k)², reached when every axis peaks at once."""
+        """max over time of |B| at the centre. Sampled over one period when the sines share a
+        frequency (they then share a carrier; 1e-4 margin for the samples' spacing);
+        otherwise the bound √Σ(peak_k)², reached when every axis peaks at once."""
         peaks = np.array(
             [
                 a.peak_v * g * t
@@ -72,15 +72,14 @@ class CoilLimits:
             ]
         )
         frequencies = {a.frequency_hz for a in waveform.axes if a.amplitude_v != 0.0}
-        if len(frequencies) > 1:
+        if len(frequencies) != 1 or 0.0 in frequencies:
+            # Mixed frequencies, or a 0 Hz "sine" held at whatever phase its carrier has:
+            # the bound, every axis at its peak at once. (No sine at all: the offsets alone.)
             return float(np.linalg.norm(peaks))
-        frequency = frequencies.pop() if frequencies else 0.0
         carrier = np.linspace(0.0, TAU, FIELD_SAMPLES, endpoint=False)[:, None]
         volts = np.array([[a.amplitude_v, a.phase_rad, a.offset_v] for a in waveform.axes])
         gain = np.array(self.amplifier_a_per_v) * np.array(self.tesla_per_a)
         field = gain * (volts[:, 0] * np.sin(carrier + volts[:, 1]) + volts[:, 2])
-        if frequency == 0.0:
-            field = field[:1]
         return float(np.linalg.norm(field, axis=1).max()) * (1.0 + 1e-4)
 
 

@@ -75,6 +75,21 @@ class CoilWaveform:
     def is_zero(self) -> bool:
         return all(axis.peak_v == 0.0 for axis in self.axes)
 
+    def check_range(self, range_v: float) -> None:
+        """Refuse outputs beyond the device's range (what a DAQ would refuse to write)."""
+        for name, axis in zip("xyz", self.axes, strict=True):
+            if axis.peak_v > range_v:
+                raise ValueError(
+                    f"{name}: {axis.peak_v:.6g} V peak exceeds the DAQ's ±{range_v} V range"
+                )
+
+
+def coil_output_stopped(cause: BaseException) -> InstrumentError:
+    """The error every coil output raises once its device has failed."""
+    error = InstrumentError(f"the coil output stopped: {cause}; outputs were set to 0 V")
+    error.__cause__ = cause
+    return error
+
 
 class PhaseContinuousSines:
     """The three outputs in time, each `amplitude sin(carrier + phase_rad) + offset`.

@@ -24,7 +24,7 @@ from nidaqmx.constants import AcquisitionType, RegenerationMode
 from nidaqmx.stream_writers import AnalogMultiChannelWriter
 from numpy.typing import NDArray
 
-from drivers.base import CoilWaveform, InstrumentError, PhaseContinuousSines
+from drivers.base import CoilWaveform, InstrumentError, PhaseContinuousSines, coil_output_stopped
 
 INSTALL_HINT = (
     "NI-DAQmx is not installed on this computer. Install NI's NI-DAQmx driver to drive the "
@@ -110,11 +110,7 @@ class NidaqCoilOutput:
 
     def apply(self, waveform: CoilWaveform) -> None:
         self._raise_fault()
-        for name, axis in zip("xyz", waveform.axes, strict=True):
-            if axis.peak_v > self.range_v:
-                raise ValueError(
-                    f"{name}: {axis.peak_v:.6g} V peak exceeds the DAQ's ±{self.range_v} V range"
-                )
+        waveform.check_range(self.range_v)
         with self._lock:
             self._requested = waveform
             self._ramp_start_sample = None
@@ -191,9 +187,7 @@ class NidaqCoilOutput:
 
     def _raise_fault(self) -> None:
         if self._fault is not None:
-            raise InstrumentError(
-                f"the coil output stopped: {self._fault}; outputs were set to 0 V"
-            ) from self._fault
+            raise coil_output_stopped(self._fault)
 
     def _shut_down(self) -> None:
         """Stop and release the streaming task, then write 0 V on demand."""

@@ -22,7 +22,14 @@ from enum import Enum
 import nidaqmx.errors
 from nidaqmx.error_codes import DAQmxErrors
 
-from drivers.base import TAU, AxisSine, CoilWaveform, InstrumentError, PhaseContinuousSines
+from drivers.base import (
+    TAU,
+    AxisSine,
+    CoilWaveform,
+    InstrumentError,
+    PhaseContinuousSines,
+    coil_output_stopped,
+)
 from simulators.twin.coils import CoilCurrents
 from simulators.twin.twin import Twin
 
@@ -125,11 +132,7 @@ class SimulatedCoilOutput:
 
     def apply(self, waveform: CoilWaveform) -> None:
         self._raise_fault()
-        for name, axis in zip("xyz", waveform.axes, strict=True):
-            if axis.peak_v > self.range_v:
-                raise ValueError(
-                    f"{name}: {axis.peak_v:.6g} V peak exceeds the DAQ's ±{self.range_v} V range"
-                )
+        waveform.check_range(self.range_v)
         self._requested = waveform
         if self._running:
             self._schedule(waveform, self.twin.state.time_s + self.update_latency_s)
@@ -162,9 +165,7 @@ class SimulatedCoilOutput:
 
     def _raise_fault(self) -> None:
         if self._fault is not None:
-            raise InstrumentError(
-                f"the coil output stopped: {self._fault}; outputs were set to 0 V"
-            ) from self._fault
+            raise coil_output_stopped(self._fault)
 
     def _schedule(self, waveform: CoilWaveform, at_s: float) -> None:
         """Continue the carriers into `waveform` at `at_s` and hand the twin its currents."""
