@@ -111,10 +111,6 @@ class PhaseContinuousSines:
     def waveform(self) -> CoilWaveform:
         return self._waveform
 
-    @property
-    def since_s(self) -> float:
-        return self._since_s
-
     def carrier_rad(self, at_s: float) -> NDArray[np.float64]:
         """Each axis's carrier phase at `at_s` (not before the last update)."""
         if at_s < self._since_s:

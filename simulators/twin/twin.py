@@ -285,10 +285,6 @@ class Twin:
     def state(self) -> TwinState:
         return TwinState(self._time_s, self._y[:3].copy(), self._y[3:].copy())
 
-    def field_t(self) -> FloatArray:
-        """The magnetic field at the swimmer now."""
-        return self.config.coils.field_t(self._y[:3], self._currents.at(self._time_s))
-
     def outline_m(self, state: TwinState | None = None) -> tuple[FloatArray, FloatArray]:
         """The swimmer as sample points (lab frame, m) and their radii (m), for `state`
         (default: now). The channel's contact acts on these; a renderer can draw them."""
