@@ -14,6 +14,7 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
 
 
 class Model(BaseModel):
@@ -25,7 +26,7 @@ class CoilAxisConfig(Model):
     radius_mm: Positive
     amplifier_a_per_v: Positive = 0.5  # Maxon ADS 50/5: calibrate on the unit
     current_limit_a: Positive = 5.0  # the amplifier's continuous current
-    time_constant_ms: Annotated[float, Field(ge=0)] = 0.5
+    time_constant_ms: NonNegative = 0.5
     daq_channel: str
 
 
@@ -107,8 +108,8 @@ class CameraConfig(Model):
     x_origin_mm: float = 0.0
     y_sign: Literal[1, -1] = 1
     z_sign: Literal[1, -1] = -1  # the mirror flips the x–z view
-    noise_grey: Annotated[float, Field(ge=0)] = 3.0  # simulation
-    blur_px: Annotated[float, Field(ge=0)] = 0.8  # simulation
+    noise_grey: NonNegative = 3.0  # simulation
+    blur_px: NonNegative = 0.8  # simulation
 
 
 class SwimmerConfig(Model):
@@ -124,6 +125,7 @@ class SwimmerConfig(Model):
     head_material: str = "ndfeb"
     moment_am2: Positive = 6e-4
     moment_angle_deg: float = 0.0
+    start_mm: tuple[float, float, float] | None = None  # simulation; default: the coils' centre
 
 
 class FluidConfig(Model):
@@ -135,6 +137,80 @@ class ChannelConfig(Model):
     diameter_mm: Positive = 3.0
     swirl_rad_s: float = 0.0
     poiseuille_mm_s: float = 0.0
+
+
+class DriveConfig(Model):
+    """The operator's presets (the GUI's coil control): B0, the sense, and the rotation rates at
+    which the swimmer sinks, stays put and rises. Rates are magnitudes; `direction` signs them."""
+
+    field_mt: Positive = 5.0
+    direction: Literal["pusher", "puller"] = "pusher"
+    f_down_hz: NonNegative = 0.5
+    f_hover_hz: NonNegative = 1.97  # the simulated printed swimmer in glycerol: ±0.002 mm/s
+    f_up_hz: NonNegative = 5.0
+    profiles: tuple[Literal["sine", "cosine"], Literal["sine", "cosine"]] = ("sine", "cosine")
+    gain: tuple[Positive, Positive, Positive] = (1.0, 1.0, 1.0)  # per axis: balance the coils
+    offset_mt: tuple[float, float, float] = (0.0, 0.0, 0.0)  # per axis: a DC field
+
+
+class ControlConfig(Model):
+    """The control law (`app.control`); the lab used P with K_p = 1 and a ±0.1 mm threshold."""
+
+    type: Literal["P", "PI", "PD", "PID"] = "P"
+    kp_per_mm: NonNegative = 1.0
+    ki_per_mm_s: NonNegative = 0.0
+    kd_s_per_mm: NonNegative = 0.0
+    threshold_mm: NonNegative = 0.1
+    max_tilt_deg: Annotated[float, Field(gt=0, lt=90)] = 10.0  # a 5.5 mm swimmer in 3 mm
+    axial_gain_per_mm: NonNegative = 2.0  # full rising/sinking rate at 0.5 mm axial error
+
+    @property
+    def uses_integral(self) -> bool:
+        return "I" in self.type
+
+    @property
+    def uses_derivative(self) -> bool:
+        return "D" in self.type
+
+
+class VisionConfig(Model):
+    """The position-estimation pipeline (`app.vision`); the regions are the camera's."""
+
+    smoothing_px: NonNegative = 1.0
+    canny_low: NonNegative = 40.0
+    canny_high: NonNegative = 120.0
+    minor_axis_px: tuple[NonNegative, NonNegative] = (15.0, 60.0)
+    major_axis_px: tuple[NonNegative, NonNegative] = (120.0, 260.0)
+    ref_area_px: Positive = 3900.0  # the simulated printed swimmer; the lab's was 7200
+    max_x_disagreement_mm: Positive = 0.5
+
+    @model_validator(mode="after")
+    def _ranges(self) -> VisionConfig:
+        for name in ("minor_axis_px", "major_axis_px"):
+            low, high = getattr(self, name)
+            if low > high:
+                raise ValueError(f"{name} must be (low, high) with low ≤ high, got {(low, high)}")
+        if self.canny_low > self.canny_high:
+            raise ValueError(f"canny_low {self.canny_low} exceeds canny_high {self.canny_high}")
+        return self
+
+
+class BurstConfig(Model):
+    cycles: Annotated[int, Field(gt=0)]
+    rate_hz: Positive
+
+
+class AcousticConfig(Model):
+    """The transducer's waveform for ACOUSTIC, as the generator is set (before the RF amplifier)."""
+
+    frequency_hz: Positive = 3.5e6
+    amplitude_vpp: Positive = 0.1
+    burst: BurstConfig | None = BurstConfig(cycles=5, rate_hz=5e3)
+
+
+class EngineConfig(Model):
+    lost_tracking_grace_s: NonNegative = 0.5
+    reached_updates: Annotated[int, Field(gt=0)] = 5  # the lab waited 5 iterations
 
 
 class LimitsConfig(Model):
@@ -158,6 +234,11 @@ class RigConfig(Model):
     fluid: FluidConfig = FluidConfig()
     channel: ChannelConfig = ChannelConfig()
     limits: LimitsConfig = LimitsConfig()
+    drive: DriveConfig = DriveConfig()
+    control: ControlConfig = ControlConfig()
+    vision: VisionConfig = VisionConfig()
+    acoustic: AcousticConfig = AcousticConfig()
+    engine: EngineConfig = EngineConfig()
 
     @model_validator(mode="after")
     def _regions_fit_the_image(self) -> RigConfig:

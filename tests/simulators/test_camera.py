@@ -1,47 +1,19 @@
 """The simulated camera against exact geometry: shapely's silhouettes of the twin's swimmer,
-mapped to pixels by the documented formula (written out here, not taken from the renderer)."""
-
-import math
+mapped to pixels by the documented formula (`tests.silhouette`, not the renderer's code)."""
 
 import numpy as np
 import pytest
-from shapely import LineString, MultiPoint, unary_union
 
 from drivers.base import InstrumentDisconnectedError, InstrumentTimeoutError
 from simulators.camera import SimulatedCamera
-from simulators.renderer import CameraLayout, swimmer_outline
+from simulators.renderer import swimmer_outline
 from simulators.twin.channel import Channel
 from simulators.twin.materials import fluid
 from simulators.twin.presets import printed_swimmer
 from simulators.twin.twin import Twin, TwinConfig, axis_angle_quaternion
+from tests.silhouette import exact_centroid
 
 MM_PER_PX = 0.0317
-LAYOUT = CameraLayout()  # 575 × 740; x–y rows 0–283, x–z rows 475–738; z flipped
-
-
-def pixel(points_m: np.ndarray, view: str) -> np.ndarray:
-    """col = x/s; row = (H − 1)/2 ± lateral/s, from the region's top-left corner."""
-    s = MM_PER_PX * 1e-3
-    if view == "xy":
-        top, height, lateral = 0, 284, points_m[:, 1]
-    else:
-        top, height, lateral = 475, 264, -points_m[:, 2]
-    return np.column_stack([points_m[:, 0] / s, top + (height - 1) / 2 + lateral / s])
-
-
-def exact_centroid(outline, view: str) -> np.ndarray:
-    s = MM_PER_PX * 1e-3
-    tail = LineString(pixel(outline.centreline_m, view)).buffer(outline.filament_radius_m / s, 64)
-    ends = outline.head_ends_m
-    axis = (ends[1] - ends[0]) / np.linalg.norm(ends[1] - ends[0])
-    u = np.cross(axis, [0.0, 0.0, 1.0] if abs(axis[2]) < 0.9 else [1.0, 0.0, 0.0])
-    u /= np.linalg.norm(u)
-    v = np.cross(axis, u)
-    a = np.linspace(0, 2 * math.pi, 256, endpoint=False)
-    rim = outline.head_radius_m * (np.outer(np.cos(a), u) + np.outer(np.sin(a), v))
-    head = MultiPoint(pixel(np.concatenate([ends[0] + rim, ends[1] + rim]), view)).convex_hull
-    c = unary_union([tail, head]).centroid
-    return np.array([c.x, c.y])
 
 
 def dark_centroid(image: np.ndarray, view: str, wall_rows: tuple[float, float]) -> np.ndarray:

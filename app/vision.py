@@ -1,0 +1,164 @@
+"""The swimmer's 3-D position from one camera frame: the direct x–y view and the mirrored x–z view.
+
+Per view, the lab's pipeline (thesis Appendix A), in OpenCV: smooth and Canny edges; dilate with
+a vertical and a horizontal 3-px line; fill holes (each outer contour filled); clear the border
+(contours touching the region's edge go, with the channel walls that span it); keep components
+whose ellipse axes (regionprops' definition) lie in the configured ranges; take the one whose
+area is closest to the reference area.
+
+One departure, measured: the binary component's centroid sits about 6 px (0.2 mm) tailward of
+the silhouette's, because dilation adds area in proportion to perimeter and the thin tail has
+most of it. So the centroid is the darkness-weighted one over the chosen component's pixels —
+weight = background grey − pixel grey, background the region's median — which is the
+silhouette's centroid to about 1 µm on clean frames (0.01 mm under a strong shadow).
+
+Coordinates (shared with `simulators.renderer`): column c is x = x_origin + c·s; row r of a
+region of height H is lateral = (r − (H − 1)/2)·s·sign, s in mm per pixel. A view that finds
+nothing, or two views that disagree on x, give "not found" — never a wrong position.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from app.config import VisionConfig
+from drivers.base import Frame, Region
+
+VERTICAL_LINE = cv2.getStructuringElement(cv2.MORPH_RECT, (1, 3))
+HORIZONTAL_LINE = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 1))
+
+
+@dataclass(frozen=True)
+class VisionSettings:
+    """Where the two views are in the image, their scale and signs, and the pipeline's tuning."""
+
+    xy: Region
+    xz: Region
+    mm_per_px: float = 0.0317
+    x_origin_mm: float = 0.0
+    y_sign: float = 1.0
+    z_sign: float = -1.0  # the mirror flips the x–z view
+    pipeline: VisionConfig = field(default_factory=VisionConfig)
+
+
+@dataclass(frozen=True)
+class Blob:
+    """The swimmer as one view sees it, in that region's pixels (0-based, pixel centres)."""
+
+    column_px: float
+    row_px: float
+    area_px: float
+    major_axis_px: float
+    minor_axis_px: float
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One frame's position. x, y, z are None unless both views found the swimmer and agree."""
+
+    frame: int
+    time_s: float
+    x_mm: float | None
+    y_mm: float | None
+    z_mm: float | None
+    found_xy: bool
+    found_xz: bool
+    x_disagreement_mm: float | None  # x seen directly minus x seen in the mirror
+    area_xy_px: float | None
+    area_xz_px: float | None
+
+    @property
+    def found(self) -> bool:
+        return self.x_mm is not None
+
+    @property
+    def position_mm(self) -> tuple[float, float, float] | None:
+        if self.x_mm is None or self.y_mm is None or self.z_mm is None:
+            return None
+        return (self.x_mm, self.y_mm, self.z_mm)
+
+
+def _axes_px(moments: dict[str, float]) -> tuple[float, float]:
+    """Major and minor axis lengths of the ellipse with the same second moments (regionprops)."""
+    area = moments["m00"]
+    a = moments["mu20"] / area + 1.0 / 12.0
+    b = moments["mu11"] / area
+    c = moments["mu02"] / area + 1.0 / 12.0
+    root = math.sqrt((a - c) ** 2 + 4.0 * b * b)
+    return 2.0 * math.sqrt(2.0 * (a + c + root)), 2.0 * math.sqrt(2.0 * max(a + c - root, 0.0))
+
+
+def find_swimmer(region: NDArray[np.uint8], settings: VisionConfig) -> Blob | None:
+    """The component in one region's grey image that best matches the swimmer, or None."""
+    smooth = cv2.GaussianBlur(region, (0, 0), settings.smoothing_px)
+    edges = cv2.Canny(smooth, settings.canny_low, settings.canny_high, L2gradient=True)
+    edges = cv2.dilate(cv2.dilate(edges, VERTICAL_LINE), HORIZONTAL_LINE)
+    contours, _ = cv2.findContours(edges, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    height, width = region.shape
+    best: tuple[float, NDArray[np.uint8], tuple[int, int, int, int], Blob] | None = None
+    for contour in contours:
+        x, y, w, h = cv2.boundingRect(contour)
+        if x == 0 or y == 0 or x + w == width or y + h == height:
+            continue  # border clearing
+        mask = np.zeros((h, w), np.uint8)
+        cv2.drawContours(mask, [contour], -1, 1, cv2.FILLED, offset=(-x, -y))  # holes filled
+        moments = cv2.moments(mask, binaryImage=True)
+        major, minor = _axes_px(moments)
+        low, high = settings.minor_axis_px
+        if not low <= minor <= high:
+            continue
+        low, high = settings.major_axis_px
+        if not low <= major <= high:
+            continue
+        mismatch = abs(moments["m00"] - settings.ref_area_px)
+        if best is None or mismatch < best[0]:
+            blob = Blob(0.0, 0.0, moments["m00"], major, minor)
+            best = (mismatch, mask, (x, y, w, h), blob)
+    if best is None:
+        return None
+    _, mask, (x, y, w, h), blob = best
+    background = float(np.median(region))
+    darkness = np.clip(background - region[y : y + h, x : x + w].astype(np.float32), 0.0, None)
+    weighted = cv2.moments(darkness * mask)
+    if weighted["m00"] <= 0.0:
+        return None  # a component no darker than the background is not the swimmer
+    return Blob(
+        x + weighted["m10"] / weighted["m00"],
+        y + weighted["m01"] / weighted["m00"],
+        blob.area_px,
+        blob.major_axis_px,
+        blob.minor_axis_px,
+    )
+
+
+def estimate(frame: Frame, settings: VisionSettings) -> Estimate:
+    """Both views of one frame, combined into a position (or "not found")."""
+    xy = find_swimmer(settings.xy.crop(frame.image), settings.pipeline)
+    xz = find_swimmer(settings.xz.crop(frame.image), settings.pipeline)
+    s = settings.mm_per_px
+    x_mm = y_mm = z_mm = disagreement = None
+    if xy is not None and xz is not None:
+        x_direct = settings.x_origin_mm + xy.column_px * s
+        x_mirror = settings.x_origin_mm + xz.column_px * s
+        disagreement = x_direct - x_mirror
+        if abs(disagreement) <= settings.pipeline.max_x_disagreement_mm:
+            x_mm = 0.5 * (x_direct + x_mirror)
+            y_mm = (xy.row_px - 0.5 * (settings.xy.height - 1)) * s * settings.y_sign
+            z_mm = (xz.row_px - 0.5 * (settings.xz.height - 1)) * s * settings.z_sign
+    return Estimate(
+        frame=frame.number,
+        time_s=frame.timestamp_s,
+        x_mm=x_mm,
+        y_mm=y_mm,
+        z_mm=z_mm,
+        found_xy=xy is not None,
+        found_xz=xz is not None,
+        x_disagreement_mm=disagreement,
+        area_xy_px=None if xy is None else xy.area_px,
+        area_xz_px=None if xz is None else xz.area_px,
+    )

@@ -1,0 +1,37 @@
+"""The swimmer's exact silhouette in the camera's two views, from shapely, for tests.
+
+Pixels by the documented formula (written out here, not taken from the renderer): in the
+default layout, column = x / s; row = top + (H − 1)/2 ± lateral / s, z flipped by the mirror.
+"""
+
+import math
+
+import numpy as np
+from shapely import LineString, MultiPoint, unary_union
+
+MM_PER_PX = 0.0317
+VIEWS = {"xy": (0, 284), "xz": (475, 264)}  # top row, height: the default layout
+
+
+def pixel(points_m: np.ndarray, view: str) -> np.ndarray:
+    """(column, row) in the whole image of lab points (n, 3)."""
+    s = MM_PER_PX * 1e-3
+    top, height = VIEWS[view]
+    lateral = points_m[:, 1] if view == "xy" else -points_m[:, 2]
+    return np.column_stack([points_m[:, 0] / s, top + (height - 1) / 2 + lateral / s])
+
+
+def exact_centroid(outline, view: str) -> np.ndarray:
+    """(column, row) in the whole image of the centroid of the swimmer's projection."""
+    s = MM_PER_PX * 1e-3
+    tail = LineString(pixel(outline.centreline_m, view)).buffer(outline.filament_radius_m / s, 64)
+    ends = outline.head_ends_m
+    axis = (ends[1] - ends[0]) / np.linalg.norm(ends[1] - ends[0])
+    u = np.cross(axis, [0.0, 0.0, 1.0] if abs(axis[2]) < 0.9 else [1.0, 0.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(axis, u)
+    a = np.linspace(0, 2 * math.pi, 256, endpoint=False)
+    rim = outline.head_radius_m * (np.outer(np.cos(a), u) + np.outer(np.sin(a), v))
+    head = MultiPoint(pixel(np.concatenate([ends[0] + rim, ends[1] + rim]), view)).convex_hull
+    c = unary_union([tail, head]).centroid
+    return np.array([c.x, c.y])
