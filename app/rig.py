@@ -14,8 +14,12 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from app.config import RigConfig
+from app.field import AxisTrim, FieldSynthesis
 from app.limits import CoilLimits, GeneratorLimits, GuardedCoilOutput, GuardedFunctionGenerator
+from app.vision import VisionSettings
 from drivers.agilent33220a import Agilent33220A
 from drivers.base import Camera, CoilOutput, Region
 from simulators.agilent33220a import Agilent33220A as SimulatedGenerator
@@ -111,6 +115,30 @@ def camera_layout(config: RigConfig) -> CameraLayout:
     )
 
 
+def vision_settings(config: RigConfig) -> VisionSettings:
+    c = config.camera
+    return VisionSettings(
+        xy=Region(*c.roi_xy),
+        xz=Region(*c.roi_xz),
+        mm_per_px=c.mm_per_px,
+        x_origin_mm=c.x_origin_mm,
+        y_sign=float(c.y_sign),
+        z_sign=float(c.z_sign),
+        pipeline=config.vision,
+    )
+
+
+def field_synthesis(config: RigConfig) -> FieldSynthesis:
+    limits = coil_limits(config)
+    vx, vy, vz = (
+        1.0 / (t * a) for t, a in zip(limits.tesla_per_a, limits.amplifier_a_per_v, strict=True)
+    )
+    tx, ty, tz = (
+        AxisTrim(g, o * MM) for g, o in zip(config.drive.gain, config.drive.offset_mt, strict=True)
+    )
+    return FieldSynthesis((vx, vy, vz), (tx, ty, tz), config.drive.profiles)
+
+
 @dataclass
 class Rig:
     config: RigConfig
@@ -137,7 +165,11 @@ def assemble(config: RigConfig, pace: Callable[[float], None] | None = None) -> 
     opened = contextlib.ExitStack()
     try:
         needs_twin = config.coils.simulated or config.camera.backend == "simulated"
-        twin = Twin(twin_config(config), seed=config.seed) if needs_twin else None
+        twin = None
+        if needs_twin:
+            start = config.swimmer.start_mm
+            start_m = None if start is None else np.array(start) * MM
+            twin = Twin(twin_config(config), seed=config.seed, position_m=start_m)
 
         coils = GuardedCoilOutput(_coil_output(config, twin), coil_limits(config))
         coils.start()

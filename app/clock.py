@@ -1,0 +1,27 @@
+"""The clock, injected into the simulated camera: it decides how simulated time meets real time.
+
+`WallClock` makes each simulated frame wait for its due time on the wall clock, so the
+simulated rig runs at the camera's frame rate as the real one does. Virtual time is no pacing
+at all (`pace=None`): lockstep with the simulated camera, as fast as the CPU allows. A real
+camera paces itself.
+"""
+
+from __future__ import annotations
+
+import time
+
+
+class WallClock:
+    """pace(due_s): sleep until `due_s` of simulated time has passed on the wall clock since
+    the first call. A frame that is already late is not waited for."""
+
+    def __init__(self) -> None:
+        self._origin: float | None = None
+
+    def __call__(self, due_s: float) -> None:
+        now = time.monotonic()
+        if self._origin is None:
+            self._origin = now - due_s
+        delay = self._origin + due_s - now
+        if delay > 0:
+            time.sleep(delay)

@@ -1,0 +1,395 @@
+"""The experiment engine: one frame is one heartbeat of the closed loop.
+
+Each `step()`: grab a frame (in simulation this moves the twin one frame period), estimate the
+position, apply the commands that arrived since the last frame (stamped with this frame's
+number), run the mode's control and write the outputs, publish a snapshot. The thread that
+calls `step()` owns the instruments: either `run()` in the engine's own thread (the server), or
+a caller stepping it directly (campaigns in virtual time, which are then deterministic for a
+seed). Other threads talk to it only through `submit()`.
+
+Any instrument error or limit violation while running ends in FAULT: coils ramped to zero,
+transducer off, the cause latched until a reset. So does tracking lost for longer than the
+grace period; until then the last field command holds.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import Future
+from dataclasses import dataclass
+from typing import Any
+
+from app.config import AcousticConfig, ControlConfig, DriveConfig, RigConfig, VisionConfig
+from app.control import FixedTarget, Reference, SteeringController, rotation_rate_hz, steering_sign
+from app.field import FieldCommand, FieldSynthesis, rotation_frequency_hz
+from app.limits import LimitViolationError
+from app.modes import Mode, Transition, TransitionRefusedError, next_mode
+from app.rig import Rig, field_synthesis, vision_settings
+from app.telemetry import Event, Message, Snapshot, Vector
+from app.vision import Estimate, estimate
+from drivers.base import BurstSettings, GeneratorSettings, InstrumentError
+
+log = logging.getLogger(__name__)
+MM = 1e-3
+
+
+# --- commands ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Initialize:
+    target: Reference
+    threshold_mm: float | None = None  # default: the control settings' threshold
+    timeout_s: float = 60.0
+
+
+@dataclass(frozen=True)
+class Start:
+    pass
+
+
+@dataclass(frozen=True)
+class AcousticOn:
+    pass
+
+
+@dataclass(frozen=True)
+class AcousticOff:
+    pass
+
+
+@dataclass(frozen=True)
+class Stop:
+    pass
+
+
+@dataclass(frozen=True)
+class Reset:
+    pass
+
+
+@dataclass(frozen=True)
+class Configure:
+    """New settings; each is checked against the limits before it replaces the old."""
+
+    drive: DriveConfig | None = None
+    control: ControlConfig | None = None
+    vision: VisionConfig | None = None
+    acoustic: AcousticConfig | None = None
+
+
+Command = Initialize | Start | AcousticOn | AcousticOff | Stop | Reset | Configure
+TRANSITION_OF: dict[type, Transition] = {
+    Initialize: Transition.INITIALIZE,
+    Start: Transition.START,
+    AcousticOn: Transition.ACOUSTIC_ON,
+    AcousticOff: Transition.ACOUSTIC_OFF,
+    Stop: Transition.STOP,
+    Reset: Transition.RESET,
+}
+STEERING_MODES = (Mode.INITIALIZE, Mode.START, Mode.ACOUSTIC)
+
+
+def generator_settings(acoustic: AcousticConfig) -> GeneratorSettings:
+    burst = acoustic.burst
+    return GeneratorSettings(
+        frequency_hz=acoustic.frequency_hz,
+        amplitude_vpp=acoustic.amplitude_vpp,
+        burst=None if burst is None else BurstSettings(burst.cycles, burst.rate_hz),
+        output_on=True,
+    )
+
+
+class Engine:
+    def __init__(self, rig: Rig) -> None:
+        self.rig = rig
+        config: RigConfig = rig.config
+        self._config = config
+        self._synthesis: FieldSynthesis = field_synthesis(config)
+        self._vision = vision_settings(config)
+        self._period_s = 1.0 / config.camera.fps
+        self._commands: queue.SimpleQueue[tuple[Command, Future[Any]]] = queue.SimpleQueue()
+        self._subscribers: list[Callable[[Message], None]] = []
+        self._stop = threading.Event()
+        self.mode = Mode.IDLE
+        self.fault: str | None = None
+        self.frame = -1
+        self.time_s = 0.0
+        self._reference: Reference | None = None
+        self._threshold_mm = config.control.threshold_mm
+        self._deadline_s = math.inf
+        self._within = 0  # consecutive updates within the threshold
+        self._last_seen_s = 0.0
+        self._field = FieldCommand()
+        self._transducer: GeneratorSettings | None = None
+        self._steering = self._new_steering()
+        self.last: Snapshot | None = None
+        self._check_limits(config)  # a configuration beyond the limits does not start
+
+    def _check_limits(self, config: RigConfig) -> FieldSynthesis:
+        synthesis = field_synthesis(config)
+        self.rig.coils.limits.check(synthesis.waveform(self._worst_field(config)))
+        self.rig.generator.limits.check(generator_settings(config.acoustic))
+        return synthesis
+
+    # --- other threads ----------------------------------------------------------------------
+
+    def submit(self, command: Command) -> Future[Any]:
+        """Queue a command for the next frame; the future says what became of it."""
+        done: Future[Any] = Future()
+        self._commands.put((command, done))
+        return done
+
+    def subscribe(self, receiver: Callable[[Message], None]) -> None:
+        self._subscribers.append(receiver)
+
+    def run(self) -> None:
+        """Step until `shutdown()`; then outputs zero and off."""
+        try:
+            while not self._stop.is_set():
+                try:
+                    self.step()
+                except Exception as error:  # a bug must not leave the outputs on
+                    log.exception("engine step failed")
+                    self._enter_fault(f"internal error: {error!r}")
+        finally:
+            self._safe_outputs()
+
+    def shutdown(self) -> None:
+        self._stop.set()
+
+    # --- the heartbeat ----------------------------------------------------------------------
+
+    @property
+    def config(self) -> RigConfig:
+        return self._config
+
+    def step(self) -> Snapshot:
+        try:
+            frame = self.rig.camera.grab(timeout_s=max(1.0, 5 * self._period_s))
+        except InstrumentError as error:
+            self._apply_commands()
+            self._enter_fault(f"camera: {error}")
+            return self._publish_snapshot(None, None, 0.0)
+        in_hand = time.perf_counter()
+        self.frame, self.time_s = frame.number, frame.timestamp_s
+        seen = estimate(frame, self._vision)
+        self._apply_commands()
+        error_mm: Vector | None = None
+        try:
+            error_mm = self._control(seen)
+        except (InstrumentError, LimitViolationError) as error:
+            self._enter_fault(f"{type(error).__name__}: {error}")
+        return self._publish_snapshot(seen, error_mm, time.perf_counter() - in_hand)
+
+    def _control(self, seen: Estimate) -> Vector | None:
+        if self.mode not in STEERING_MODES:
+            return None
+        position = seen.position_mm
+        if position is None:
+            if self.time_s - self._last_seen_s > self._config.engine.lost_tracking_grace_s:
+                self._enter_fault(f"lost tracking for {self.time_s - self._last_seen_s:.3g} s")
+            return None  # the last command holds
+        self._last_seen_s = self.time_s
+        if self._reference is None:  # START without a target: hold where it is
+            self._reference = FixedTarget(position)
+        target = self._reference.at(self.time_s)
+        error = (position[0] - target[0], position[1] - target[1], position[2] - target[2])
+        drive = self._config.drive
+        if self.mode == Mode.INITIALIZE:
+            rate_hz = rotation_rate_hz(
+                error[0],
+                self._config.control.axial_gain_per_mm,
+                (drive.f_down_hz, drive.f_hover_hz, drive.f_up_hz),
+            )
+        else:
+            rate_hz = drive.f_hover_hz
+        handedness = self._config.swimmer.handedness
+        tilt_y, tilt_z = self._steering.update((error[1], error[2]), rate_hz)
+        self._set_field(
+            FieldCommand(
+                field_t=drive.field_mt * MM,
+                frequency_hz=rotation_frequency_hz(rate_hz, drive.direction, handedness),
+                tilt_y=tilt_y,
+                tilt_z=tilt_z,
+            )
+        )
+        if self.mode == Mode.INITIALIZE:
+            self._check_reached(error)
+        return error
+
+    def _check_reached(self, error: Vector) -> None:
+        within = max(abs(e) for e in error) <= self._threshold_mm
+        self._within = self._within + 1 if within else 0
+        if self._within >= self._config.engine.reached_updates:
+            self._transition(Mode.START, "target reached")
+        elif self.time_s >= self._deadline_s:
+            self._transition(Mode.IDLE, "initialize timed out")
+
+    def _set_field(self, command: FieldCommand) -> None:
+        if command != self._field:
+            self.rig.coils.apply(self._synthesis.waveform(command))
+            self._field = command
+
+    # --- commands ---------------------------------------------------------------------------
+
+    def _apply_commands(self) -> None:
+        while True:
+            try:
+                command, done = self._commands.get_nowait()
+            except queue.Empty:
+                return
+            if not done.set_running_or_notify_cancel():
+                continue
+            try:
+                done.set_result(self._apply(command))
+            except InstrumentError as error:
+                self._enter_fault(f"{type(error).__name__}: {error}")
+                done.set_exception(error)
+            except (TransitionRefusedError, ValueError) as error:  # incl. limit violations
+                self._event("command_refused", command=type(command).__name__, reason=str(error))
+                done.set_exception(error)
+
+    def _apply(self, command: Command) -> Mode:
+        if isinstance(command, Configure):
+            self._configure(command)
+            return self.mode
+        target = next_mode(self.mode, TRANSITION_OF[type(command)])
+        if isinstance(command, Initialize):
+            threshold = command.threshold_mm
+            if threshold is None:
+                threshold = self._config.control.threshold_mm
+            self._threshold_mm = threshold
+            self._reference = command.target
+            self._deadline_s = self.time_s + command.timeout_s
+            self._within = 0
+            self._steering.reset()
+        if isinstance(command, Reset):
+            self.fault = None
+        self._transition(target, type(command).__name__.lower())
+        return self.mode
+
+    def _configure(self, command: Configure) -> None:
+        """Check every new setting against the limits first; apply all or none."""
+        config = self._config
+        changes: dict[str, Any] = {
+            name: value
+            for name in ("drive", "control", "vision", "acoustic")
+            if (value := getattr(command, name)) is not None
+        }
+        candidate = config.model_copy(update=changes)
+        self._synthesis = self._check_limits(candidate)
+        self._config = candidate
+        self._vision = vision_settings(candidate)
+        if "control" in changes or "drive" in changes:
+            self._steering = self._new_steering()
+        self._event("setting", **{name: value.model_dump() for name, value in changes.items()})
+        if self.mode == Mode.ACOUSTIC and "acoustic" in changes:
+            self._switch_transducer_on()
+
+    @staticmethod
+    def _worst_field(config: RigConfig) -> FieldCommand:
+        """The strongest field the loop may ask for: B0 with the axis at its maximum tilt."""
+        tilt = math.tan(math.radians(config.control.max_tilt_deg)) / math.sqrt(2.0)
+        rate = max(config.drive.f_down_hz, config.drive.f_hover_hz, config.drive.f_up_hz)
+        return FieldCommand(config.drive.field_mt * MM, rate, tilt, tilt)
+
+    def _new_steering(self) -> SteeringController:
+        sign = steering_sign(self._config.drive.direction)
+        return SteeringController(self._config.control, self._period_s, sign)
+
+    # --- modes ------------------------------------------------------------------------------
+
+    def _transition(self, target: Mode, reason: str) -> None:
+        previous = self.mode
+        self.mode = target
+        if target == Mode.IDLE:
+            self._reference = None
+            self._safe_outputs()
+        elif target in STEERING_MODES and previous not in STEERING_MODES:
+            self._last_seen_s = self.time_s  # the grace period counts from here
+            self._steering.reset()
+        if previous == Mode.ACOUSTIC and target == Mode.START:
+            self.rig.generator.output_off()
+            self._transducer = None
+        if target == Mode.ACOUSTIC:
+            self._switch_transducer_on()
+        self._event("mode", previous=previous.value, mode=target.value, reason=reason)
+
+    def _switch_transducer_on(self) -> None:
+        settings = generator_settings(self._config.acoustic)
+        self.rig.generator.apply(settings)
+        self._transducer = settings
+
+    def _enter_fault(self, cause: str) -> None:
+        if self.mode == Mode.FAULT:
+            return
+        log.error("FAULT at frame %d: %s", self.frame, cause)
+        previous = self.mode
+        self.mode = Mode.FAULT
+        self.fault = cause
+        self._safe_outputs()
+        self._event("fault", previous=previous.value, cause=cause)
+        self._event("mode", previous=previous.value, mode=Mode.FAULT.value, reason=cause)
+
+    def _safe_outputs(self) -> None:
+        """Transducer off, then coils to zero; each tried even if the other fails."""
+        self._transducer = None
+        self._field = FieldCommand()
+        for name, action in (
+            ("transducer off", self.rig.generator.output_off),
+            ("coils to zero", self.rig.coils.zero),
+        ):
+            try:
+                action()
+            except Exception as error:  # already failing: the cause is latched elsewhere
+                log.error("%s failed: %s", name, error)
+
+    # --- publishing -------------------------------------------------------------------------
+
+    def _event(self, kind: str, **detail: Any) -> None:
+        self._publish(Event(self.frame, self.time_s, kind, detail))
+
+    def _publish(self, message: Message) -> None:
+        for receiver in self._subscribers:
+            receiver(message)
+
+    def _publish_snapshot(
+        self, seen: Estimate | None, error_mm: Vector | None, latency_s: float
+    ) -> Snapshot:
+        waveform = self.rig.coils.waveform
+        gains = self.rig.coils.limits.amplifier_a_per_v
+        cx, cy, cz = (abs(a.amplitude_v) * g for a, g in zip(waveform.axes, gains, strict=True))
+        truth_position = truth_axis = None
+        if self.rig.twin is not None:
+            state = self.rig.twin.state
+            px, py, pz = (float(v) / MM for v in state.position_m)
+            ax, ay, az = (float(v) for v in state.axis)
+            truth_position, truth_axis = (px, py, pz), (ax, ay, az)
+        target = None
+        if self._reference is not None and self.mode in STEERING_MODES:
+            target = self._reference.at(self.time_s)
+        snapshot = Snapshot(
+            frame=self.frame,
+            time_s=self.time_s,
+            mode=self.mode,
+            estimate=seen,
+            target_mm=target,
+            error_mm=error_mm,
+            field=self._field,
+            coil_waveform=waveform,
+            coil_current_amplitude_a=(cx, cy, cz),
+            transducer=self._transducer,
+            fault=self.fault,
+            loop_latency_s=latency_s,
+            truth_position_mm=truth_position,
+            truth_axis=truth_axis,
+        )
+        self.last = snapshot
+        self._publish(snapshot)
+        return snapshot

@@ -1,0 +1,47 @@
+"""What the engine publishes: one immutable snapshot per frame, and events.
+
+Both carry the frame number at which they took effect, so the record ties every event to the
+video. Subscribers (the recorder, the API) receive them on the engine's thread and must only
+hand them on: queue them, never block.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from app.field import FieldCommand
+from app.modes import Mode
+from app.vision import Estimate
+from drivers.base import CoilWaveform, GeneratorSettings
+
+Vector = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Event:
+    frame: int
+    time_s: float
+    kind: str  # "mode", "setting", "fault", "command_refused", …
+    detail: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    frame: int
+    time_s: float
+    mode: Mode
+    estimate: Estimate | None  # None when no frame came
+    target_mm: Vector | None
+    error_mm: Vector | None  # estimate − target
+    field: FieldCommand
+    coil_waveform: CoilWaveform
+    coil_current_amplitude_a: Vector  # set-point amplitude × amplifier gain, per axis
+    transducer: GeneratorSettings | None  # the waveform in force while ACOUSTIC, else None
+    fault: str | None
+    loop_latency_s: float  # frame in hand → coil command written
+    truth_position_mm: Vector | None = None  # simulation: the twin's centre of mass
+    truth_axis: Vector | None = None  # simulation: the swimmer's axis, tail → head
+
+
+Message = Snapshot | Event
