@@ -15,12 +15,15 @@ that is modelled as a limiter on the sine's peak (the guard in front never lets 
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from enum import Enum
 
 import nidaqmx.errors
+import numpy as np
 from nidaqmx.error_codes import DAQmxErrors
+from numpy.typing import NDArray
 
 from drivers.base import (
     TAU,
@@ -103,7 +106,8 @@ class SimulatedCoilOutput:
         self.range_v = range_v
         self.max_rate_hz = max_rate_hz
         self.clipped = False  # the amplifiers have hit their current limit since start
-        self._sines = PhaseContinuousSines()
+        self._sines = PhaseContinuousSines()  # the updates already in force
+        self._scheduled: list[tuple[float, CoilWaveform]] = []  # those still to come
         self._requested = CoilWaveform()
         self._running = False
         self._fault: BaseException | None = None
@@ -127,6 +131,7 @@ class SimulatedCoilOutput:
             )
             raise InstrumentError(f"cannot start the coil output: {error}") from error
         self._sines = PhaseContinuousSines(self.twin.state.time_s)
+        self._scheduled = []
         self._running = True
         self._fault = None
 
@@ -167,10 +172,23 @@ class SimulatedCoilOutput:
         if self._fault is not None:
             raise coil_output_stopped(self._fault)
 
+    def _carrier_at(self, waveform: CoilWaveform, at_s: float) -> NDArray[np.float64]:
+        """The carriers when `waveform` takes over at `at_s`. Like the hardware's buffer, a new
+        waveform supersedes whatever was queued for later (a ramp still playing out)."""
+        now_s = self.twin.state.time_s
+        for t, queued in self._scheduled:
+            if t <= now_s:
+                self._sines.update(queued, t)  # in force now: history, never rewritten
+        self._scheduled = [(t, w) for t, w in self._scheduled if now_s < t < at_s]
+        self._scheduled.append((at_s, waveform))
+        timeline = copy.deepcopy(self._sines)
+        for t, queued in self._scheduled:
+            timeline.update(queued, t)
+        return timeline.carrier_rad(at_s)
+
     def _schedule(self, waveform: CoilWaveform, at_s: float) -> None:
         """Continue the carriers into `waveform` at `at_s` and hand the twin its currents."""
-        self._sines.update(waveform, at_s)
-        carrier = self._sines.carrier_rad(at_s)
+        carrier = self._carrier_at(waveform, at_s)
         rows: list[tuple[float, float, float, float]] = []
         for k, (axis, amplifier) in enumerate(zip(waveform.axes, self.amplifiers, strict=True)):
             current, lag, dc, clipped = amplifier.response(axis)

@@ -105,6 +105,22 @@ def test_stop_ramps_the_currents_to_zero(rig):
     assert len(np.unique(bx)) == 6  # full, four steps, zero
 
 
+def test_a_waveform_applied_during_a_ramp_supersedes_it_and_keeps_the_phase(rig):
+    twin, output = rig
+    output.apply(rotating_volts(twin, 0.8 * B0_T))
+    twin.advance(0.1)
+    output.zero()  # a 50 ms ramp, queued behind the latency
+    twin.advance(0.01)
+    output.apply(rotating_volts(twin, 0.8 * B0_T))  # back on before the ramp has played out
+    trajectory = twin.record(0.2)
+    field, times = trajectory.field_t, trajectory.time_s
+    late = times > 0.11 + output.update_latency_s
+    magnitude = np.linalg.norm(field[late], axis=1)
+    np.testing.assert_allclose(magnitude, 0.8 * B0_T, rtol=1e-3)  # no ramp step after it
+    angle = np.unwrap(np.arctan2(field[:, 1], field[:, 2]))
+    assert np.ptp(angle - 2 * math.pi * F_HZ * times) < 1e-9  # one carrier throughout
+
+
 def test_out_of_range_volts_are_refused(rig):
     twin, output = rig
     with pytest.raises(ValueError, match=r"exceeds the DAQ's ±10\.0 V"):
