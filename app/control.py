@@ -1,12 +1,13 @@
 """The control law: lateral steering by tilting the rotation axis, axial position by frequency.
 
 Lateral (thesis ch. 3, orientation-free): per lateral axis, u = K_p e + K_i ∫e dt + K_d de/dt
-with e = position − reference in mm, averaged over the last rotation of the field; the integral by the trapezoid rule, the derivative by a
-Savitzky–Golay filter over the last 10 samples (quadratic, evaluated at the newest). The
-rotation axis is tilted by −s·u, s = +1 when the swimmer swims along the axis ê_B (pusher,
-head up) and −1 against it (puller): it then moves toward the reference. Inside the deadband
-(|e| below the threshold) steering stops. The tilt's magnitude is limited to tan(max tilt);
-while it is limited, the integral only moves in the direction that unwinds it (anti-windup).
+with e = position − reference in mm, averaged over the last rotation of the field; the
+integral by the trapezoid rule, the derivative by a Savitzky–Golay filter over the last 10
+samples (quadratic, evaluated at the newest). The rotation axis is tilted by −s·u, s = +1
+when the swimmer swims along the axis ê_B (pusher, head up) and −1 against it (puller): it
+then moves toward the reference. Inside the deadband (|e| below the threshold) steering
+stops. The tilt's magnitude is limited to tan(max tilt); while it is limited, the integral
+only moves in the direction that unwinds it (anti-windup).
 
 Why the rotation average: the thesis updated once per rotation; helixlab updates every frame,
 and on the twin a frame-rate loop fed the raw error drove the swimmer's wobble at the rotation

@@ -123,6 +123,7 @@ class Engine:
         self._reference: Reference | None = None
         self._threshold_mm = config.control.threshold_mm
         self._deadline_s = math.inf
+        self._initialized_at_s = 0.0
         self._within = 0  # consecutive updates within the threshold
         self._last_seen_s = 0.0
         self._field = FieldCommand()
@@ -227,7 +228,8 @@ class Engine:
         within = max(abs(e) for e in error) <= self._threshold_mm
         self._within = self._within + 1 if within else 0
         if self._within >= self._config.engine.reached_updates:
-            self._transition(Mode.START, "target reached")
+            elapsed_s = self.time_s - self._initialized_at_s
+            self._transition(Mode.START, "target reached", time_to_target_s=elapsed_s)
         elif self.time_s >= self._deadline_s:
             self._transition(Mode.IDLE, "initialize timed out")
 
@@ -261,18 +263,37 @@ class Engine:
             return self.mode
         target = next_mode(self.mode, TRANSITION_OF[type(command)])
         if isinstance(command, Initialize):
+            self._check_target(command.target.at(self.time_s))
             threshold = command.threshold_mm
             if threshold is None:
                 threshold = self._config.control.threshold_mm
             self._threshold_mm = threshold
             self._reference = command.target
             self._deadline_s = self.time_s + command.timeout_s
+            self._initialized_at_s = self.time_s
             self._within = 0
             self._steering.reset()
         if isinstance(command, Reset):
             self.fault = None
         self._transition(target, type(command).__name__.lower())
         return self.mode
+
+    def _check_target(self, target_mm: Vector) -> None:
+        """A target must be inside the channel and in the camera's view."""
+        c = self._config
+        x_mm, y_mm, z_mm = target_mm
+        radius_mm = 0.5 * c.channel.diameter_mm
+        if math.hypot(y_mm, z_mm) >= radius_mm:
+            raise ValueError(
+                f"target ({y_mm:.3g}, {z_mm:.3g}) mm is not inside the {2 * radius_mm:.3g} mm "
+                "channel"
+            )
+        low_mm = c.camera.x_origin_mm
+        high_mm = low_mm + c.camera.roi_xy[2] * c.camera.mm_per_px
+        if not low_mm < x_mm < high_mm:
+            raise ValueError(
+                f"target x {x_mm:.4g} mm is outside the view, {low_mm:.4g}–{high_mm:.4g} mm"
+            )
 
     def _configure(self, command: Configure) -> None:
         """Check every new setting against the limits first; apply all or none."""
@@ -305,7 +326,7 @@ class Engine:
 
     # --- modes ------------------------------------------------------------------------------
 
-    def _transition(self, target: Mode, reason: str) -> None:
+    def _transition(self, target: Mode, reason: str, **detail: Any) -> None:
         previous = self.mode
         self.mode = target
         if target == Mode.IDLE:
@@ -319,7 +340,7 @@ class Engine:
             self._transducer = None
         if target == Mode.ACOUSTIC:
             self._switch_transducer_on()
-        self._event("mode", previous=previous.value, mode=target.value, reason=reason)
+        self._event("mode", previous=previous.value, mode=target.value, reason=reason, **detail)
 
     def _switch_transducer_on(self) -> None:
         settings = generator_settings(self._config.acoustic)

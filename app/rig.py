@@ -147,6 +147,7 @@ class Rig:
     camera: Camera
     twin: Twin | None = None
     simulated_generator: SimulatedGenerator | None = None  # for fault injection
+    simulated_coils: SimulatedCoilOutput | None = None  # for fault injection
     _closers: contextlib.ExitStack = field(default_factory=contextlib.ExitStack)
 
     def close(self) -> None:
@@ -171,7 +172,8 @@ def assemble(config: RigConfig, pace: Callable[[float], None] | None = None) -> 
             start_m = None if start is None else np.array(start) * MM
             twin = Twin(twin_config(config), seed=config.seed, position_m=start_m)
 
-        coils = GuardedCoilOutput(_coil_output(config, twin), coil_limits(config))
+        output = _coil_output(config, twin)
+        coils = GuardedCoilOutput(output, coil_limits(config))
         coils.start()
         opened.callback(coils.stop)
 
@@ -196,7 +198,8 @@ def assemble(config: RigConfig, pace: Callable[[float], None] | None = None) -> 
     except BaseException:
         opened.close()
         raise
-    return Rig(config, coils, generator, camera, twin, simulated_generator, opened)
+    simulated_coils = output if isinstance(output, SimulatedCoilOutput) else None
+    return Rig(config, coils, generator, camera, twin, simulated_generator, simulated_coils, opened)
 
 
 def _coil_output(config: RigConfig, twin: Twin | None) -> CoilOutput:

@@ -1,0 +1,165 @@
+"""The engine driven through its real inputs (commands) on the simulated rig, in virtual time."""
+
+import threading
+
+import pytest
+
+from app.config import AcousticConfig, DriveConfig, RigConfig
+from app.control import FixedTarget
+from app.engine import (
+    AcousticOff,
+    AcousticOn,
+    Configure,
+    Engine,
+    Initialize,
+    Reset,
+    Start,
+    Stop,
+)
+from app.limits import LimitViolationError
+from app.modes import Mode, TransitionRefusedError
+from app.rig import assemble
+from app.telemetry import Event
+
+
+@pytest.fixture
+def engine():
+    with assemble(RigConfig()) as rig:
+        yield Engine(rig)
+
+
+def record(engine):
+    events = []
+    engine.subscribe(lambda m: events.append(m) if isinstance(m, Event) else None)
+    return events
+
+
+def test_a_transition_the_table_does_not_allow_is_refused_with_the_mode(engine):
+    events = record(engine)
+    refused = engine.submit(AcousticOn())
+    engine.step()
+    with pytest.raises(TransitionRefusedError) as error:
+        refused.result(timeout=0)
+    assert error.value.mode == Mode.IDLE
+    assert engine.mode == Mode.IDLE
+    assert events[-1].kind == "command_refused"
+
+
+def test_commands_apply_at_the_next_frame_and_events_carry_it(engine):
+    events = record(engine)
+    for _ in range(3):
+        engine.step()
+    started = engine.submit(Start())
+    assert engine.mode == Mode.IDLE  # nothing happens between frames
+    snapshot = engine.step()
+    assert started.result(timeout=0) == Mode.START
+    assert snapshot.mode == Mode.START
+    (event,) = [e for e in events if e.kind == "mode"]
+    assert event.frame == snapshot.frame == 3
+    assert event.detail == {"previous": "IDLE", "mode": "START", "reason": "start"}
+
+
+def test_start_holds_the_swimmer_where_it_is_and_drives_the_coils(engine):
+    engine.submit(Start())
+    first = engine.step()
+    for _ in range(10):
+        last = engine.step()
+    assert last.target_mm == pytest.approx(first.estimate.position_mm)
+    assert not last.coil_waveform.is_zero
+    assert last.field.frequency_hz == pytest.approx(-1.97)  # pusher, right-handed: ω < 0
+    assert engine.rig.coils.waveform == last.coil_waveform
+
+
+def test_settings_beyond_a_limit_are_refused_and_nothing_changes(engine):
+    before = engine.config
+    too_strong = Configure(drive=DriveConfig(field_mt=9.9))  # × √(1 + tan² 10°) > 10 mT
+    too_loud = Configure(acoustic=AcousticConfig(amplitude_vpp=0.5, burst=None))
+    futures = [engine.submit(too_strong), engine.submit(too_loud)]
+    engine.step()
+    for future in futures:
+        with pytest.raises(LimitViolationError):
+            future.result(timeout=0)
+    assert engine.config == before
+    accepted = engine.submit(Configure(drive=DriveConfig(field_mt=4.0)))
+    engine.step()
+    accepted.result(timeout=0)
+    assert engine.config.drive.field_mt == 4.0
+
+
+def test_targets_outside_the_channel_or_the_view_are_refused(engine):
+    for target in ((9.0, 1.6, 0.0), (25.0, 0.0, 0.0), (-1.0, 0.0, 0.0)):
+        future = engine.submit(Initialize(FixedTarget(target)))
+        engine.step()
+        with pytest.raises(ValueError, match=r"channel|view"):
+            future.result(timeout=0)
+    assert engine.mode == Mode.IDLE
+
+
+def test_acoustic_switches_the_generator_and_the_twins_field(engine):
+    generator = engine.rig.simulated_generator
+    engine.submit(Start())
+    engine.step()
+    engine.submit(AcousticOn())
+    snapshot = engine.step()
+    assert snapshot.mode == Mode.ACOUSTIC
+    assert generator.output.output_on
+    assert generator.output.frequency_hz == pytest.approx(3.5e6)
+    assert generator.output.vpp_into(50.0) == pytest.approx(0.1)
+    assert generator.output.burst_on
+    assert generator.output.burst_cycles == 5
+    engine.step()  # the twin takes the transducer's state before each frame
+    assert engine.rig.twin.acoustic is not None
+    engine.submit(AcousticOff())
+    assert engine.step().mode == Mode.START
+    assert not generator.output.output_on
+    engine.step()
+    assert engine.rig.twin.acoustic is None
+
+
+def test_initialize_that_times_out_returns_to_idle(engine):
+    events = record(engine)
+    engine.submit(Initialize(FixedTarget((15.0, 0.0, 0.0)), timeout_s=0.5))
+    for _ in range(20):
+        engine.step()
+    assert engine.mode == Mode.IDLE
+    assert [e.detail["reason"] for e in events if e.kind == "mode"] == [
+        "initialize",
+        "initialize timed out",
+    ]
+    assert engine.rig.coils.waveform.is_zero
+
+
+def test_fault_is_latched_until_reset(engine):
+    engine.submit(Start())
+    engine.step()
+    engine.rig.camera.freeze()
+    snapshot = engine.step()
+    assert snapshot.mode == Mode.FAULT
+    assert "camera" in snapshot.fault
+    assert engine.rig.coils.waveform.is_zero
+    engine.rig.camera.restore()
+    stop = engine.submit(Stop())
+    refused = engine.submit(Start())
+    engine.step()
+    assert stop.result(timeout=0) == Mode.FAULT  # stop is accepted; the fault stays
+    with pytest.raises(TransitionRefusedError):
+        refused.result(timeout=0)
+    engine.submit(Reset())
+    snapshot = engine.step()
+    assert snapshot.mode == Mode.IDLE
+    assert snapshot.fault is None
+
+
+def test_run_in_its_own_thread_obeys_commands_and_leaves_outputs_off(engine):
+    thread = threading.Thread(target=engine.run)
+    thread.start()
+    try:
+        assert engine.submit(Start()).result(timeout=30) == Mode.START
+        assert engine.submit(Stop()).result(timeout=30) == Mode.IDLE
+        assert engine.submit(Start()).result(timeout=30) == Mode.START
+    finally:
+        engine.shutdown()
+        thread.join(timeout=30)
+    assert not thread.is_alive()
+    assert engine.rig.coils.waveform.is_zero
+    assert not engine.rig.simulated_generator.output.output_on
