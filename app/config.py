@@ -145,7 +145,7 @@ class DriveConfig(Model):
 
     field_mt: Positive = 5.0
     direction: Literal["pusher", "puller"] = "pusher"
-    f_down_hz: NonNegative = 0.5
+    f_down_hz: NonNegative = 1.0  # twin: below ~0.7 Hz the head-heavy swimmer tips over
     f_hover_hz: NonNegative = 1.97  # the simulated printed swimmer in glycerol: ±0.002 mm/s
     f_up_hz: NonNegative = 5.0
     profiles: tuple[Literal["sine", "cosine"], Literal["sine", "cosine"]] = ("sine", "cosine")

@@ -191,6 +191,7 @@ class Engine:
     def _control(self, seen: Estimate) -> Vector | None:
         if self.mode not in STEERING_MODES:
             return None
+        self._watch_transducer()
         position = seen.position_mm
         if position is None:
             if self.time_s - self._last_seen_s > self._config.engine.lost_tracking_grace_s:
@@ -234,9 +235,18 @@ class Engine:
             self._transition(Mode.IDLE, "initialize timed out")
 
     def _set_field(self, command: FieldCommand) -> None:
-        if command != self._field:
-            self.rig.coils.apply(self._synthesis.waveform(command))
-            self._field = command
+        """Written every frame, changed or not: a failed device then reports within a frame."""
+        self.rig.coils.apply(self._synthesis.waveform(command))
+        self._field = command
+
+    def _watch_transducer(self) -> None:
+        """Once a second in ACOUSTIC, read the generator back: a generator that has dropped its
+        output (or its connection) is a fault, not a silent experiment."""
+        if self._transducer is None or self.frame % max(1, round(1.0 / self._period_s)):
+            return
+        state = self.rig.generator.read_settings()
+        if not state.output_on:
+            raise InstrumentError("the function generator's output went off by itself")
 
     # --- commands ---------------------------------------------------------------------------
 
