@@ -217,13 +217,18 @@ def test_tracking_lost_beyond_its_grace_ends_in_fault_with_outputs_off():
         assert_outputs_zero_and_off(rig)
 
 
+def hovering_with_acoustics(rig) -> Engine:
+    engine = Engine(rig)
+    engine.submit(Start())
+    run(engine, 0.5)
+    engine.submit(AcousticOn())
+    run(engine, 0.5)
+    return engine
+
+
 def test_a_coil_output_failure_ends_in_fault_with_outputs_off():
     with assemble(RigConfig()) as rig:
-        engine = Engine(rig)
-        engine.submit(Start())
-        run(engine, 0.5)
-        engine.submit(AcousticOn())
-        run(engine, 0.5)
+        engine = hovering_with_acoustics(rig)
         rig.simulated_coils.inject(CoilFault.DISCONNECT)
         snapshot = engine.step()
         assert snapshot.mode == Mode.FAULT
@@ -234,11 +239,7 @@ def test_a_coil_output_failure_ends_in_fault_with_outputs_off():
 
 def test_a_generator_that_drops_out_during_acoustic_ends_in_fault():
     with assemble(RigConfig()) as rig:
-        engine = Engine(rig)
-        engine.submit(Start())
-        run(engine, 0.5)
-        engine.submit(AcousticOn())
-        run(engine, 0.5)
+        engine = hovering_with_acoustics(rig)
         rig.simulated_generator.execute("OUTP OFF")  # the front panel's Output key, say
         snapshots = run_while(engine, Mode.ACOUSTIC, limit_s=1.5)
         assert snapshots[-1].mode == Mode.FAULT
