@@ -34,3 +34,28 @@ def note(message: str) -> None:
 def print_json(payload: dict[str, Any]) -> None:
     json.dump(_plain(payload), sys.stdout, indent=2)
     sys.stdout.write("\n")
+
+
+class ProgressBar:
+    """`[#####-----] 12/40 label` redrawn in place on stderr; drawn only for a terminal."""
+
+    WIDTH = 30
+
+    def __init__(self, total: int, label: str = "") -> None:
+        self.total = max(total, 0)
+        self.label = label
+        self._drawn = sys.stderr.isatty()
+
+    def update(self, done: int, label: str | None = None) -> None:
+        if not self._drawn:
+            return
+        if label is not None:
+            self.label = label
+        filled = self.WIDTH if self.total == 0 else round(self.WIDTH * done / self.total)
+        bar = "#" * filled + "-" * (self.WIDTH - filled)
+        total = self.total or "?"
+        print(f"\r[{bar}] {done}/{total} {self.label}\x1b[K", end="", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self._drawn:
+            print(file=sys.stderr, flush=True)

@@ -2,9 +2,7 @@
 
 import json
 import math
-import os
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,14 +10,7 @@ import pytest
 
 from simulators.twin.materials import fluid, solid
 from simulators.twin.scattering import contrast_factor, wavenumber_1_m
-
-HELIXLAB = Path(sys.executable).with_name("helixlab")
-
-
-def helixlab(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [str(HELIXLAB), *args], capture_output=True, text=True, timeout=600, env=os.environ
-    )
+from tests.console import HELIXLAB, helixlab
 
 
 def run_json(*args: str) -> dict:

@@ -1,0 +1,293 @@
+"""Campaigns: a validated list of experiment steps, with optional sweeps and repeats, run on
+the engine.
+
+Steps: `initialize` (target_mm, threshold_mm, timeout_s), `hover` (duration_s), `acoustic`
+(duration_s, frequency_hz, amplitude_vpp, burst {cycles, rate_hz} or none), `set_coils` (any of
+field_mt, direction, f_down_hz, f_hover_hz, f_up_hz), `wait` (duration_s), `stop`. A sweep
+names one step field and its values: the steps run once per value (`repeats` times each), with
+that field replaced in every step that has it. JSON or TOML, the same fields.
+
+The runner steps the engine itself (it owns the instruments for the campaign) and judges each
+step: `reached`, `done`, `timeout`, `refused` (a limit or a transition, with the reason),
+`fault`; after anything but `reached`/`done` the rest is `skipped`. The rig is stopped at the
+end whatever happened.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from collections.abc import Callable
+from concurrent.futures import Future
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from app.config import AcousticConfig, BurstConfig
+from app.control import FixedTarget
+from app.engine import AcousticOff, AcousticOn, Command, Configure, Engine, Initialize, Start, Stop
+from app.modes import Mode
+from app.telemetry import Snapshot
+
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+
+
+class Step(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class InitializeStep(Step):
+    action: Literal["initialize"]
+    target_mm: tuple[float, float, float]
+    threshold_mm: Positive = 0.1
+    timeout_s: Positive = 60.0
+
+
+class HoverStep(Step):
+    action: Literal["hover"]
+    duration_s: NonNegative
+
+
+class AcousticStep(Step):
+    action: Literal["acoustic"]
+    duration_s: NonNegative
+    frequency_hz: Positive
+    amplitude_vpp: Positive
+    burst: BurstConfig | None = None
+
+
+class SetCoilsStep(Step):
+    action: Literal["set_coils"]
+    field_mt: Positive | None = None
+    direction: Literal["pusher", "puller"] | None = None
+    f_down_hz: NonNegative | None = None
+    f_hover_hz: NonNegative | None = None
+    f_up_hz: NonNegative | None = None
+
+
+class WaitStep(Step):
+    action: Literal["wait"]
+    duration_s: NonNegative
+
+
+class StopStep(Step):
+    action: Literal["stop"]
+
+
+AnyStep = Annotated[
+    InitializeStep | HoverStep | AcousticStep | SetCoilsStep | WaitStep | StopStep,
+    Field(discriminator="action"),
+]
+
+
+class Sweep(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    parameter: str
+    values: list[Any] = Field(min_length=1)
+
+
+class Campaign(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    name: str = "campaign"
+    steps: list[AnyStep] = Field(min_length=1)
+    repeats: Annotated[int, Field(ge=1)] = 1
+    sweep: Sweep | None = None
+
+    @model_validator(mode="after")
+    def _sweep_names_a_step_field(self) -> Campaign:
+        if self.sweep is not None:
+            name = self.sweep.parameter
+            if not any(name in type(step).model_fields and name != "action" for step in self.steps):
+                raise ValueError(f"sweep parameter {name!r} is not a field of any step")
+            self.expanded()  # every value must make valid steps
+        return self
+
+    def expanded(self) -> list[Planned]:
+        """The steps in the order they run, each with its sweep value and repeat number."""
+        values: list[Any] = [None] if self.sweep is None else self.sweep.values
+        planned = []
+        for value in values:
+            for repeat in range(self.repeats):
+                for step in self.steps:
+                    planned.append(Planned(self._with(step, value), value, repeat))
+        return planned
+
+    def _with(self, step: Step, value: Any) -> Step:
+        if self.sweep is None or self.sweep.parameter not in type(step).model_fields:
+            return step
+        data = step.model_dump() | {self.sweep.parameter: value}
+        return type(step).model_validate(data)
+
+
+@dataclass(frozen=True)
+class Planned:
+    step: Step
+    sweep_value: Any
+    repeat: int
+
+
+def load_campaign(path: Path) -> Campaign:
+    """A campaign from a .json or .toml file; a clear error naming the problem otherwise."""
+    try:
+        text = path.read_text()
+    except OSError as error:
+        raise ValueError(f"cannot read the campaign {path}: {error.strerror}") from None
+    try:
+        data = tomllib.loads(text) if path.suffix.lower() == ".toml" else json.loads(text)
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as error:
+        kind = path.suffix.lstrip(".").upper() or "JSON"
+        raise ValueError(f"{path} is not valid {kind}: {error}") from None
+    try:
+        return Campaign.model_validate(data)
+    except ValidationError as error:
+        problems = "; ".join(
+            f"{'.'.join(str(p) for p in e['loc']) or 'campaign'}: {e['msg']}"
+            for e in error.errors()
+        )
+        raise ValueError(f"{path}: {problems}") from None
+
+
+# --- running ---------------------------------------------------------------------------------
+
+
+@dataclass
+class StepResult:
+    index: int
+    action: str
+    outcome: str
+    duration_s: float = 0.0
+    frames: int = 0
+    final_error_mm: float | None = None
+    mean_axial_velocity_mm_s: float | None = None
+    sweep_value: Any = None
+    repeat: int = 0
+    detail: dict[str, Any] = field(default_factory=dict)
+
+
+class _RefusedError(Exception):
+    pass
+
+
+class CampaignRunner:
+    """Runs a campaign on an engine that nothing else is stepping."""
+
+    def __init__(self, engine: Engine, progress: Callable[[int, int, str], None] | None = None):
+        self.engine = engine
+        self.progress = progress
+
+    def run(self, campaign: Campaign) -> list[StepResult]:
+        planned = campaign.expanded()
+        results: list[StepResult] = []
+        try:
+            for index, item in enumerate(planned):
+                action = item.step.model_dump()["action"]
+                if self.progress is not None:
+                    self.progress(index, len(planned), action)
+                if results and results[-1].outcome not in ("reached", "done"):
+                    result = StepResult(index, action, "skipped")
+                else:
+                    result = self._run_step(index, item.step)
+                result.sweep_value, result.repeat = item.sweep_value, item.repeat
+                results.append(result)
+        finally:
+            self._command(Stop())
+        return results
+
+    def _run_step(self, index: int, step: Step) -> StepResult:
+        action = step.model_dump()["action"]
+        snapshots: list[Snapshot] = []
+        try:
+            outcome = self._execute(step, snapshots)
+        except _RefusedError as refusal:
+            return StepResult(index, action, "refused", detail={"reason": str(refusal)})
+        return self._judge(index, action, outcome, snapshots)
+
+    def _execute(self, step: Step, snapshots: list[Snapshot]) -> str:
+        engine = self.engine
+        if isinstance(step, InitializeStep):
+            target = FixedTarget(step.target_mm)
+            self._command(Initialize(target, step.threshold_mm, step.timeout_s))
+            while engine.mode == Mode.INITIALIZE:
+                snapshots.append(engine.step())
+            if engine.mode == Mode.START:
+                return "reached"
+            return "fault" if engine.mode == Mode.FAULT else "timeout"
+        if isinstance(step, HoverStep):
+            self._hovering()
+            return self._for(step.duration_s, snapshots)
+        if isinstance(step, AcousticStep):
+            waveform = AcousticConfig(
+                frequency_hz=step.frequency_hz, amplitude_vpp=step.amplitude_vpp, burst=step.burst
+            )
+            self._command(Configure(acoustic=waveform))
+            self._hovering()
+            self._command(AcousticOn())
+            outcome = self._for(step.duration_s, snapshots)
+            if outcome == "done":
+                self._command(AcousticOff())
+            return outcome
+        if isinstance(step, SetCoilsStep):
+            changes = step.model_dump(exclude={"action"}, exclude_none=True)
+            self._command(Configure(drive=engine.config.drive.model_copy(update=changes)))
+            return "done"
+        if isinstance(step, WaitStep):
+            return self._for(step.duration_s, snapshots)
+        self._command(Stop())
+        return "done"
+
+    def _hovering(self) -> None:
+        if self.engine.mode == Mode.ACOUSTIC:
+            self._command(AcousticOff())
+        elif self.engine.mode != Mode.START:
+            self._command(Start())
+
+    def _for(self, duration_s: float, snapshots: list[Snapshot]) -> str:
+        frames = round(duration_s * self.engine.config.camera.fps)
+        for _ in range(frames):
+            snapshots.append(self.engine.step())
+            if self.engine.mode == Mode.FAULT:
+                return "fault"
+        return "done"
+
+    def _command(self, command: Command) -> Mode:
+        """Submit, and step one frame for it to apply; a refusal becomes `_RefusedError`."""
+        done: Future[Any] = self.engine.submit(command)
+        self.engine.step()
+        try:
+            return Mode(done.result(timeout=0))
+        except Exception as error:
+            raise _RefusedError(f"{type(command).__name__.lower()}: {error}") from error
+
+    def _judge(
+        self, index: int, action: str, outcome: str, snapshots: list[Snapshot]
+    ) -> StepResult:
+        result = StepResult(index, action, outcome, frames=len(snapshots))
+        if snapshots:
+            period_s = 1.0 / self.engine.config.camera.fps
+            result.duration_s = round(snapshots[-1].time_s - snapshots[0].time_s + period_s, 9)
+            errors = [s.error_mm for s in snapshots if s.error_mm is not None]
+            if errors:
+                result.final_error_mm = float(np.linalg.norm(errors[-1]))
+            result.mean_axial_velocity_mm_s = _axial_velocity_mm_s(snapshots)
+        if outcome == "fault":
+            result.detail["fault"] = self.engine.fault
+        return result
+
+
+def _axial_velocity_mm_s(snapshots: list[Snapshot]) -> float | None:
+    """Least-squares slope of the estimated x against time; None with fewer than 2 estimates."""
+    points = [
+        (s.time_s, s.estimate.x_mm)
+        for s in snapshots
+        if s.estimate is not None and s.estimate.x_mm is not None
+    ]
+    if len(points) < 2:
+        return None
+    t, x = np.array(points).T
+    slope = float(np.polyfit(t, x, 1)[0])
+    return slope if math.isfinite(slope) else None

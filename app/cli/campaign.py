@@ -1,0 +1,83 @@
+"""`helixlab campaign run FILE --sim`: run a campaign (JSON or TOML) on the simulated rig and
+print each step's outcome as JSON.
+
+With --virtual-time the rig runs as fast as the CPU allows and the result depends only on the
+seed; without it, at the camera's frame rate. `--config` takes the rig's parameters (swimmer,
+fluid, channel, presets, limits) from a file; --sim then swaps every instrument for its twin.
+Submitting a campaign to a running server comes with the server.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+from app.campaigns import CampaignRunner, load_campaign
+from app.cli.output import ProgressBar, print_json
+from app.clock import WallClock
+from app.config import RigConfig, load_config
+from app.engine import Engine
+from app.rig import assemble
+
+
+def register(commands: Any) -> None:
+    p = commands.add_parser(
+        "campaign",
+        help="run a campaign of experiment steps",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    actions = p.add_subparsers(dest="campaign_command", required=True, metavar="ACTION")
+    run_parser = actions.add_parser("run", help="run a campaign file on the simulated rig")
+    run_parser.add_argument("file", type=Path, help="the campaign, .json or .toml")
+    run_parser.add_argument("--sim", action="store_true", help="on the simulated rig (required)")
+    run_parser.add_argument(
+        "--virtual-time", action="store_true", help="as fast as the CPU allows, deterministic"
+    )
+    run_parser.add_argument("--seed", type=int, help="the simulation's seed (default: config's)")
+    run_parser.add_argument("--config", type=Path, help="the rig's TOML file")
+    run_parser.add_argument(
+        "--json", action="store_true", help="print the results as JSON (the default and only form)"
+    )
+    run_parser.set_defaults(handler=run)
+
+
+def simulated(config: RigConfig, seed: int | None) -> RigConfig:
+    """`config` with every instrument replaced by its twin."""
+    update: dict[str, Any] = {
+        "coils": config.coils.model_copy(update={"simulated": True}),
+        "generator": config.generator.model_copy(update={"simulated": True}),
+        "camera": config.camera.model_copy(update={"backend": "simulated"}),
+    }
+    if seed is not None:
+        update["seed"] = seed
+    return config.model_copy(update=update)
+
+
+def run(args: argparse.Namespace) -> int:
+    if not args.sim:
+        raise ValueError("campaigns run here on the simulated rig only: add --sim")
+    campaign = load_campaign(args.file)
+    config = simulated(load_config(args.config), args.seed)
+    planned = len(campaign.expanded())
+    bar = ProgressBar(planned, campaign.name)
+    with assemble(config, pace=None if args.virtual_time else WallClock()) as rig:
+        runner = CampaignRunner(Engine(rig), progress=lambda i, n, action: bar.update(i, action))
+        try:
+            results = runner.run(campaign)
+        finally:
+            bar.update(planned, "finished")
+            bar.close()
+    outcomes = [r.outcome for r in results]
+    print_json(
+        {
+            "campaign": campaign.name,
+            "seed": config.seed,
+            "virtual_time": args.virtual_time,
+            "completed": all(o in ("reached", "done") for o in outcomes),
+            "steps": [dataclasses.asdict(r) for r in results],
+        }
+    )
+    return 0 if all(o in ("reached", "done") for o in outcomes) else 1
