@@ -99,7 +99,7 @@ class CameraConfig(Model):
     backend: Literal["simulated", "opencv", "basler"] = "simulated"
     source: int | str = 0  # opencv: device index, video file or URL
     serial: str | None = None  # basler: None takes the first camera
-    width_px: Annotated[int, Field(gt=0)] = 575
+    width_px: Annotated[int, Field(gt=0)] = 576  # even: video encoders drop an odd column
     height_px: Annotated[int, Field(gt=0)] = 740
     fps: Positive = 30.0
     mm_per_px: Positive = 0.0317

@@ -75,7 +75,7 @@ def _default_xz() -> Region:
 
 @dataclass(frozen=True)
 class CameraLayout:
-    width_px: int = 575
+    width_px: int = 576  # even, for video encoders; the regions are the lab's 575
     height_px: int = 740
     mm_per_px: float = 0.0317
     xy: Region = field(default_factory=_default_xy)

@@ -11,7 +11,7 @@ import os
 import sys
 from collections.abc import Sequence
 
-from app.cli import bench, campaign, check_rig, force, sim_instrument, simulate
+from app.cli import bench, campaign, check_rig, force, sim_instrument, simulate, track
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -20,7 +20,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Control software and physics twin of a magneto-acoustic microswimmer rig.",
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (force, simulate, bench, sim_instrument, check_rig, campaign):
+    for module in (force, simulate, bench, sim_instrument, check_rig, campaign, track):
         module.register(commands)
     return parser
 

@@ -167,7 +167,7 @@ def test_check_rig_brings_the_simulated_rig_up_and_down():
     out = run_json("check-rig")
     assert out["coils"]["simulated"] is True
     assert out["generator"]["output_on"] is False
-    assert out["camera"]["frame_shape_px"] == [740, 575]
+    assert out["camera"]["frame_shape_px"] == [740, 576]
     assert 200 < out["camera"]["mean_grey"] < 240  # white plexiglass, a dark swimmer
 
 

@@ -39,7 +39,7 @@ def test_a_commanded_field_turns_the_swimmer_seen_by_the_camera(rig):
     )
     lag = 1 / math.hypot(1, 2 * math.pi * F_HZ * 0.5e-3)  # the amplifiers' first-order lag
     assert np.linalg.norm(field) == pytest.approx(B0_T * lag, rel=1e-6)
-    assert frames[-1].image.shape == (740, 575)
+    assert frames[-1].image.shape == (740, 576)
     assert not np.array_equal(frames[0].image, frames[-1].image)  # it moved
 
 

@@ -92,7 +92,7 @@ def test_views_that_disagree_on_x_give_not_found():
 
 def ellipse_image(centres_px, axes_px=(90, 14)):
     """Dark ellipses on a light background, drawn at 1/16-px precision."""
-    image = np.full((740, 575), 235, np.uint8)
+    image = np.full((740, 576), 235, np.uint8)
     for col, row in centres_px:
         centre = (round(col * 16), round(row * 16))
         axes = (round(axes_px[0] * 16), round(axes_px[1] * 16))

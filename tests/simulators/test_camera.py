@@ -73,7 +73,7 @@ def test_frames_are_numbered_and_timed_by_the_twin():
     assert [f.timestamp_s for f in frames] == pytest.approx([1 / 30, 2 / 30, 3 / 30])
     assert starts == pytest.approx([0.0, 1 / 30, 2 / 30])
     assert frames[0].image.dtype == np.uint8
-    assert frames[0].image.shape == (740, 575)
+    assert frames[0].image.shape == (740, 576)
     camera.drop_frames(2)
     dropped = camera.grab()
     assert dropped.number == 5

@@ -1,0 +1,126 @@
+"""`helixlab track VIDEO --out CSV`: the swimmer's position in every frame of a recorded video.
+
+Columns: frame, time_s, x_mm, y_mm, z_mm, found (x, y, z empty where it was not found). The
+regions, scale and pipeline come from --config (its camera and vision sections), else from the
+simulated rig's defaults; the flags override either. A summary is printed as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from app.cli.output import ProgressBar, print_json
+from app.config import VisionConfig, load_config
+from app.rig import vision_settings
+from app.vision import estimate
+from drivers.base import Frame, Region
+
+
+def _numbers(text: str, count: int, kind: type) -> tuple[Any, ...]:
+    parts = text.split(",")
+    if len(parts) != count:
+        raise argparse.ArgumentTypeError(f"expected {count} comma-separated numbers, got {text!r}")
+    try:
+        return tuple(kind(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not {kind.__name__}s: {text!r}") from None
+
+
+def region(text: str) -> Region:
+    x, y, w, h = _numbers(text, 4, int)
+    return Region(x, y, w, h)
+
+
+def pair(text: str) -> tuple[float, float]:
+    low, high = _numbers(text, 2, float)
+    return (low, high)
+
+
+def register(commands: Any) -> None:
+    p = commands.add_parser(
+        "track",
+        help="estimate the swimmer's position in every frame of a video",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("video", type=Path, help="a video file OpenCV can read")
+    p.add_argument("--out", type=Path, required=True, help="the CSV to write")
+    p.add_argument("--config", type=Path, help="the rig's TOML file (camera and vision)")
+    p.add_argument("--roi-xy", type=region, metavar="X,Y,W,H", help="the direct view (0-based)")
+    p.add_argument("--roi-xz", type=region, metavar="X,Y,W,H", help="the mirrored view")
+    p.add_argument("--mm-per-px", type=float, help="scale of both views")
+    p.add_argument("--minor-axis-px", type=pair, metavar="A,B", help="accepted minor axis range")
+    p.add_argument("--major-axis-px", type=pair, metavar="A,B", help="accepted major axis range")
+    p.add_argument("--ref-area-px", type=float, help="the swimmer's area, to choose among blobs")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    config = load_config(args.config)
+    settings = vision_settings(config)
+    pipeline = {
+        name: value
+        for name in ("minor_axis_px", "major_axis_px", "ref_area_px")
+        if (value := getattr(args, name)) is not None
+    }
+    settings = dataclasses.replace(
+        settings,
+        xy=args.roi_xy or settings.xy,
+        xz=args.roi_xz or settings.xz,
+        mm_per_px=args.mm_per_px or settings.mm_per_px,
+        pipeline=VisionConfig.model_validate(settings.pipeline.model_dump() | pipeline),
+    )
+    video = cv2.VideoCapture(str(args.video))
+    if not video.isOpened():
+        raise ValueError(f"OpenCV cannot read the video {args.video}")
+    total = int(video.get(cv2.CAP_PROP_FRAME_COUNT))
+    fps = video.get(cv2.CAP_PROP_FPS)
+    bar = ProgressBar(total, args.video.name)
+    found = number = 0
+    try:
+        with args.out.open("w", newline="") as out:
+            writer = csv.writer(out)
+            writer.writerow(["frame", "time_s", "x_mm", "y_mm", "z_mm", "found"])
+            while True:
+                ok, image = video.read()
+                if not ok:
+                    break
+                grey = np.asarray(
+                    cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image,
+                    dtype=np.uint8,
+                )
+                _check_fits(grey.shape, settings.xy, settings.xz)
+                time_s = number / fps if fps > 0 else video.get(cv2.CAP_PROP_POS_MSEC) / 1e3
+                seen = estimate(Frame(number, time_s, grey), settings)
+                cells = ["" if v is None else f"{v:.5f}" for v in seen.position_mm or (None,) * 3]
+                writer.writerow([number, f"{time_s:.6f}", *cells, int(seen.found)])
+                found += seen.found
+                number += 1
+                bar.update(number)
+    finally:
+        video.release()
+        bar.close()
+    print_json(
+        {
+            "video": str(args.video),
+            "out": str(args.out),
+            "frames": number,
+            "found": found,
+            "found_fraction": found / number if number else None,
+        }
+    )
+    return 0
+
+
+def _check_fits(shape: tuple[int, ...], *regions: Region) -> None:
+    height, width = shape[:2]
+    for r in regions:
+        if r.x + r.width > width or r.y + r.height > height:
+            raise ValueError(f"the region {r} does not fit the video's {width}×{height} frames")
