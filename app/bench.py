@@ -8,6 +8,7 @@
 - the same helix sphere by sphere through `osaft` (Hasegawa & Yosioka 1969), the reference
   implementation, measured in the same run; its answer is compared with ours as a check that
   both computed the same thing.
+- the closed loop (`app.bench_loop`): vision per frame, loop latency and rate.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from app import bench_loop
 from simulators.twin.acoustics import AcousticField, Burst, attenuation_np_m
 from simulators.twin.chain import acoustic_load, helix_chain
 from simulators.twin.channel import Channel
@@ -131,4 +133,7 @@ def run_all(quick: bool = False) -> dict[str, Any]:
     results.update(twin_real_time_factor(2.0 if quick else 20.0))
     results.update(force_evaluation(3 if quick else 15))
     results["force_spheres"] = BENCH_SPHERES
+    results.update(bench_loop.vision_speed(20 if quick else 200))
+    results.update(bench_loop.loop_latency(1.0 if quick else 10.0))
+    results.update(bench_loop.loop_rate(1.0 if quick else 10.0))
     return results

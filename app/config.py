@@ -176,7 +176,7 @@ class ControlConfig(Model):
 class VisionConfig(Model):
     """The position-estimation pipeline (`app.vision`); the regions are the camera's."""
 
-    smoothing_px: NonNegative = 1.0
+    smoothing_px: NonNegative = 0.0  # Gaussian σ before Canny; 0: Canny's Sobel alone (fast)
     canny_low: NonNegative = 40.0
     canny_high: NonNegative = 120.0
     minor_axis_px: tuple[NonNegative, NonNegative] = (15.0, 60.0)

@@ -1,0 +1,126 @@
+"""Benchmarks of the closed loop: vision per frame, loop latency, frames per second.
+
+- vision: both regions of the simulated camera's frame (575 × 284 and 575 × 264 px), OpenCV on
+  one thread, against the same pipeline written with scikit-image (a bench-only dependency),
+  which must find the same centroid.
+- loop latency: frame in hand → coil command written, the simulated rig paced by the wall
+  clock at 30 fps, hovering (START).
+- loop rate: the same loop in virtual time, as fast as the CPU allows.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from app.clock import WallClock
+from app.config import RigConfig, VisionConfig
+from app.engine import Engine, Start
+from app.rig import assemble, vision_settings
+from app.vision import find_swimmer
+
+
+def _skimage_find(region: NDArray[np.uint8], settings: VisionConfig) -> tuple[float, float] | None:
+    """The vision pipeline of `app.vision` step by step in scikit-image, for comparison."""
+    from scipy import ndimage
+    from skimage import feature, measure, morphology, segmentation
+
+    edges = feature.canny(
+        region.astype(float),
+        sigma=settings.smoothing_px,
+        low_threshold=settings.canny_low,
+        high_threshold=settings.canny_high,
+    )
+    edges = morphology.dilation(edges, np.ones((3, 1), bool))
+    edges = morphology.dilation(edges, np.ones((1, 3), bool))
+    filled = segmentation.clear_border(ndimage.binary_fill_holes(edges))
+    best = None
+    for blob in measure.regionprops(measure.label(filled)):
+        minor, major = blob.axis_minor_length, blob.axis_major_length
+        if not settings.minor_axis_px[0] <= minor <= settings.minor_axis_px[1]:
+            continue
+        if not settings.major_axis_px[0] <= major <= settings.major_axis_px[1]:
+            continue
+        if best is None or abs(blob.area - settings.ref_area_px) < abs(
+            best.area - settings.ref_area_px
+        ):
+            best = blob
+    if best is None:
+        return None
+    rows, cols = best.coords.T
+    darkness = np.clip(np.median(region) - region[rows, cols].astype(float), 0.0, None)
+    return float(cols @ darkness / darkness.sum()), float(rows @ darkness / darkness.sum())
+
+
+def _median_s(repeats: int, call: Any) -> float:
+    samples = []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        call()
+        samples.append(time.perf_counter() - started)
+    return statistics.median(samples)
+
+
+def vision_speed(repeats: int) -> dict[str, float]:
+    config = RigConfig()
+    with assemble(config) as rig:
+        image = rig.camera.grab().image
+    settings = vision_settings(config)
+    regions = [settings.xy.crop(image), settings.xz.crop(image)]
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)  # one core
+    try:
+        ours_s = _median_s(repeats, lambda: [find_swimmer(r, config.vision) for r in regions])
+    finally:
+        cv2.setNumThreads(threads)
+    theirs_s = _median_s(
+        max(3, repeats // 10), lambda: [_skimage_find(r, config.vision) for r in regions]
+    )
+    disagreement_px = 0.0
+    for region in regions:
+        ours, theirs = find_swimmer(region, config.vision), _skimage_find(region, config.vision)
+        if ours is None or theirs is None:
+            raise AssertionError("the two pipelines disagree on whether the swimmer is there")
+        gap = float(np.hypot(ours.column_px - theirs[0], ours.row_px - theirs[1]))
+        disagreement_px = max(disagreement_px, gap)
+    return {
+        "vision_ms_per_frame": ours_s * 1e3,
+        "vision_skimage_ms_per_frame": theirs_s * 1e3,
+        "vision_speedup_vs_skimage": theirs_s / ours_s,
+        "vision_centroid_gap_vs_skimage_px": disagreement_px,
+    }
+
+
+def loop_latency(seconds: float) -> dict[str, float]:
+    """p50/p99 of frame in hand → coils written, at the camera's 30 fps on the wall clock."""
+    with assemble(RigConfig(), pace=WallClock()) as rig:
+        engine = Engine(rig)
+        engine.submit(Start())
+        started = time.perf_counter()
+        snapshots = [engine.step() for _ in range(round(seconds * rig.config.camera.fps))]
+        wall_s = time.perf_counter() - started
+    latencies_ms = np.array([s.loop_latency_s for s in snapshots[1:]]) * 1e3
+    return {
+        "loop_latency_p50_ms": float(np.percentile(latencies_ms, 50)),
+        "loop_latency_p99_ms": float(np.percentile(latencies_ms, 99)),
+        "loop_wall_clock_fps": len(snapshots) / wall_s,
+    }
+
+
+def loop_rate(seconds: float) -> dict[str, float]:
+    """Frames per second of the whole loop in virtual time (render, vision, control, twin)."""
+    with assemble(RigConfig()) as rig:
+        engine = Engine(rig)
+        engine.submit(Start())
+        engine.step()
+        frames = round(seconds * rig.config.camera.fps)
+        started = time.perf_counter()
+        for _ in range(frames):
+            engine.step()
+        wall_s = time.perf_counter() - started
+    return {"loop_virtual_time_fps": frames / wall_s, "loop_virtual_time_factor": seconds / wall_s}
