@@ -9,9 +9,9 @@ STAMP := $(VENV)/.installed
 setup: $(STAMP)
 
 $(STAMP): pyproject.toml constraints.txt
-	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt -e '.[dev]'
-	touch $(STAMP)
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	@$(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt -e '.[dev]'
+	@touch $(STAMP)
 
 # Until the server exists, the main job is a short run of the rig's physics twin.
 run: setup
@@ -20,8 +20,8 @@ run: setup
 test: setup
 	$(BIN)/python -m pytest
 
-bench: setup
-	$(BIN)/helixlab bench
+bench: setup  # stdout is the JSON alone
+	@$(BIN)/helixlab bench
 
 lint: setup
 	$(BIN)/ruff check .
