@@ -15,14 +15,17 @@ end whatever happened.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import queue
+import threading
 import tomllib
 from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, Protocol
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -30,8 +33,9 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from app.config import AcousticConfig, BurstConfig
 from app.control import FixedTarget
 from app.engine import AcousticOff, AcousticOn, Command, Configure, Engine, Initialize, Start, Stop
-from app.modes import Mode
-from app.telemetry import Snapshot
+from app.modes import Mode, TransitionRefusedError
+from app.telemetry import Message, Snapshot
+from drivers.base import InstrumentError
 
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
@@ -173,12 +177,81 @@ class _RefusedError(Exception):
     pass
 
 
-class CampaignRunner:
-    """Runs a campaign on an engine that nothing else is stepping."""
+class _AbortedError(Exception):
+    pass
 
-    def __init__(self, engine: Engine, progress: Callable[[int, int, str], None] | None = None):
+
+class EngineLink(Protocol):
+    """How a campaign reaches the engine: one frame at a time, commands applied at frames."""
+
+    engine: Engine
+
+    def frame(self) -> Snapshot: ...
+
+    def command(self, command: Command) -> Mode: ...
+
+
+class SteppedEngine:
+    """The caller's thread steps the engine (virtual time, deterministic)."""
+
+    def __init__(self, engine: Engine) -> None:
         self.engine = engine
+
+    def frame(self) -> Snapshot:
+        return self.engine.step()
+
+    def command(self, command: Command) -> Mode:
+        done: Future[Any] = self.engine.submit(command)
+        self.engine.step()
+        return Mode(done.result(timeout=0))
+
+
+class ThreadedEngine:
+    """The engine runs in its own thread (the server); this follows its snapshots."""
+
+    def __init__(self, engine: Engine, timeout_s: float = 30.0) -> None:
+        self.engine = engine
+        self.timeout_s = timeout_s
+        self._snapshots: queue.SimpleQueue[Snapshot] = queue.SimpleQueue()
+        engine.subscribe(self._receive)
+
+    def _receive(self, message: Message) -> None:
+        if isinstance(message, Snapshot):
+            self._snapshots.put(message)
+
+    def frame(self) -> Snapshot:
+        return self._snapshots.get(timeout=self.timeout_s)
+
+    def command(self, command: Command) -> Mode:
+        while not self._snapshots.empty():  # what came before the command is not this step's
+            self._snapshots.get_nowait()
+        return Mode(self.engine.submit(command).result(timeout=self.timeout_s))
+
+    def close(self) -> None:
+        self.engine.unsubscribe(self._receive)
+
+
+@dataclass
+class CampaignControl:
+    """Set from other threads: pause holds at the next step boundary, abort ends it."""
+
+    paused: threading.Event = field(default_factory=threading.Event)
+    aborted: threading.Event = field(default_factory=threading.Event)
+
+
+class CampaignRunner:
+    """Runs a campaign through a link to the engine; the link's thread owns the steps."""
+
+    def __init__(
+        self,
+        link: Engine | EngineLink,
+        progress: Callable[[int, int, str], None] | None = None,
+        control: CampaignControl | None = None,
+    ) -> None:
+        self.link: EngineLink = SteppedEngine(link) if isinstance(link, Engine) else link
+        self.engine = self.link.engine
         self.progress = progress
+        self.control = control or CampaignControl()
 
     def run(self, campaign: Campaign) -> list[StepResult]:
         planned = campaign.expanded()
@@ -188,6 +261,7 @@ class CampaignRunner:
                 action = item.step.model_dump()["action"]
                 if self.progress is not None:
                     self.progress(index, len(planned), action)
+                self._hold_while_paused()
                 if results and results[-1].outcome not in ("reached", "done"):
                     result = StepResult(index, action, "skipped")
                 else:
@@ -195,8 +269,13 @@ class CampaignRunner:
                 result.sweep_value, result.repeat = item.sweep_value, item.repeat
                 results.append(result)
         finally:
-            self._command(Stop())
+            with contextlib.suppress(Exception):  # stopping is best effort: a fault stops anyway
+                self.link.command(Stop())
         return results
+
+    def _hold_while_paused(self) -> None:
+        while self.control.paused.is_set() and not self.control.aborted.is_set():
+            self.link.frame()  # the rig goes on in its mode; the next step waits
 
     def _run_step(self, index: int, step: Step) -> StepResult:
         action = step.model_dump()["action"]
@@ -205,18 +284,21 @@ class CampaignRunner:
             outcome = self._execute(step, snapshots)
         except _RefusedError as refusal:
             return StepResult(index, action, "refused", detail={"reason": str(refusal)})
+        except _AbortedError:
+            outcome = "aborted"
         return self._judge(index, action, outcome, snapshots)
 
     def _execute(self, step: Step, snapshots: list[Snapshot]) -> str:
-        engine = self.engine
+        if self.control.aborted.is_set():
+            raise _AbortedError
         if isinstance(step, InitializeStep):
             target = FixedTarget(step.target_mm)
             self._command(Initialize(target, step.threshold_mm, step.timeout_s))
-            while engine.mode == Mode.INITIALIZE:
-                snapshots.append(engine.step())
-            if engine.mode == Mode.START:
+            while self.engine.mode == Mode.INITIALIZE:
+                snapshots.append(self._frame())
+            if self.engine.mode == Mode.START:
                 return "reached"
-            return "fault" if engine.mode == Mode.FAULT else "timeout"
+            return "fault" if self.engine.mode == Mode.FAULT else "timeout"
         if isinstance(step, HoverStep):
             self._hovering()
             return self._for(step.duration_s, snapshots)
@@ -233,12 +315,17 @@ class CampaignRunner:
             return outcome
         if isinstance(step, SetCoilsStep):
             changes = step.model_dump(exclude={"action"}, exclude_none=True)
-            self._command(Configure(drive=engine.config.drive.model_copy(update=changes)))
+            self._command(Configure(drive=self.engine.config.drive.model_copy(update=changes)))
             return "done"
         if isinstance(step, WaitStep):
             return self._for(step.duration_s, snapshots)
         self._command(Stop())
         return "done"
+
+    def _frame(self) -> Snapshot:
+        if self.control.aborted.is_set():
+            raise _AbortedError
+        return self.link.frame()
 
     def _hovering(self) -> None:
         if self.engine.mode == Mode.ACOUSTIC:
@@ -249,18 +336,16 @@ class CampaignRunner:
     def _for(self, duration_s: float, snapshots: list[Snapshot]) -> str:
         frames = round(duration_s * self.engine.config.camera.fps)
         for _ in range(frames):
-            snapshots.append(self.engine.step())
-            if self.engine.mode == Mode.FAULT:
+            snapshots.append(self._frame())
+            if snapshots[-1].mode == Mode.FAULT:
                 return "fault"
         return "done"
 
     def _command(self, command: Command) -> Mode:
-        """Submit, and step one frame for it to apply; a refusal becomes `_RefusedError`."""
-        done: Future[Any] = self.engine.submit(command)
-        self.engine.step()
+        """Submit and wait for the frame it applies at; a refusal becomes `_RefusedError`."""
         try:
-            return Mode(done.result(timeout=0))
-        except Exception as error:
+            return self.link.command(command)
+        except (TransitionRefusedError, ValueError, InstrumentError) as error:
             raise _RefusedError(f"{type(command).__name__.lower()}: {error}") from error
 
     def _judge(

@@ -213,6 +213,20 @@ class EngineConfig(Model):
     reached_updates: Annotated[int, Field(gt=0)] = 5  # the lab waited 5 iterations
 
 
+class TokenConfig(Model):
+    token: Annotated[str, Field(min_length=16)]
+    role: Literal["observer", "operator"]
+    name: str = ""  # who holds it, for the record
+
+
+class ServerConfig(Model):
+    """Access to the API. Without tokens the server only listens on loopback, open to all."""
+
+    tokens: list[TokenConfig] = []
+    cors_origins: list[str] = []  # closed by default
+    video_segment_s: Positive = 2.0  # a kill loses at most this much video
+
+
 class LimitsConfig(Model):
     """Limits beyond each instrument's own (coil currents, DAQ range, RF input, transducer)."""
 
@@ -239,6 +253,7 @@ class RigConfig(Model):
     vision: VisionConfig = VisionConfig()
     acoustic: AcousticConfig = AcousticConfig()
     engine: EngineConfig = EngineConfig()
+    server: ServerConfig = ServerConfig()
 
     @model_validator(mode="after")
     def _regions_fit_the_image(self) -> RigConfig:

@@ -24,6 +24,9 @@ from concurrent.futures import Future
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from app.config import AcousticConfig, ControlConfig, DriveConfig, RigConfig, VisionConfig
 from app.control import FixedTarget, Reference, SteeringController, rotation_rate_hz, steering_sign
 from app.field import FieldCommand, FieldSynthesis, rotation_frequency_hz
@@ -31,7 +34,7 @@ from app.limits import LimitViolationError
 from app.modes import Mode, Transition, TransitionRefusedError, next_mode
 from app.rig import Rig, field_synthesis, vision_settings
 from app.telemetry import Event, Message, Snapshot, Vector
-from app.vision import Estimate, estimate
+from app.vision import Estimate, VisionSettings, estimate
 from drivers.base import BurstSettings, GeneratorSettings, InstrumentError
 
 log = logging.getLogger(__name__)
@@ -83,7 +86,15 @@ class Configure:
     acoustic: AcousticConfig | None = None
 
 
-Command = Initialize | Start | AcousticOn | AcousticOff | Stop | Reset | Configure
+@dataclass(frozen=True)
+class Note:
+    """An event for the record from outside the loop (say, the operator lock taken by force)."""
+
+    kind: str
+    detail: tuple[tuple[str, Any], ...] = ()
+
+
+Command = Initialize | Start | AcousticOn | AcousticOff | Stop | Reset | Configure | Note
 TRANSITION_OF: dict[type, Transition] = {
     Initialize: Transition.INITIALIZE,
     Start: Transition.START,
@@ -147,7 +158,10 @@ class Engine:
         return done
 
     def subscribe(self, receiver: Callable[[Message], None]) -> None:
-        self._subscribers.append(receiver)
+        self._subscribers = [*self._subscribers, receiver]  # a new list: safe while publishing
+
+    def unsubscribe(self, receiver: Callable[[Message], None]) -> None:
+        self._subscribers = [r for r in self._subscribers if r is not receiver]
 
     def run(self) -> None:
         """Step until `shutdown()`; then outputs zero and off."""
@@ -160,6 +174,7 @@ class Engine:
                     self._enter_fault(f"internal error: {error!r}")
         finally:
             self._safe_outputs()
+            self._event("shutdown", transducer="off", coils="zero")
 
     def shutdown(self) -> None:
         self._stop.set()
@@ -170,13 +185,17 @@ class Engine:
     def config(self) -> RigConfig:
         return self._config
 
+    @property
+    def vision(self) -> VisionSettings:
+        return self._vision
+
     def step(self) -> Snapshot:
         try:
             frame = self.rig.camera.grab(timeout_s=max(1.0, 5 * self._period_s))
         except InstrumentError as error:
             self._apply_commands()
             self._enter_fault(f"camera: {error}")
-            return self._publish_snapshot(None, None, 0.0)
+            return self._publish_snapshot(None, None, 0.0, None)
         in_hand = time.perf_counter()
         self.frame, self.time_s = frame.number, frame.timestamp_s
         seen = estimate(frame, self._vision)
@@ -186,7 +205,7 @@ class Engine:
             error_mm = self._control(seen)
         except (InstrumentError, LimitViolationError) as error:
             self._enter_fault(f"{type(error).__name__}: {error}")
-        return self._publish_snapshot(seen, error_mm, time.perf_counter() - in_hand)
+        return self._publish_snapshot(seen, error_mm, time.perf_counter() - in_hand, frame.image)
 
     def _control(self, seen: Estimate) -> Vector | None:
         if self.mode not in STEERING_MODES:
@@ -268,6 +287,9 @@ class Engine:
                 done.set_exception(error)
 
     def _apply(self, command: Command) -> Mode:
+        if isinstance(command, Note):
+            self._event(command.kind, **dict(command.detail))
+            return self.mode
         if isinstance(command, Configure):
             self._configure(command)
             return self.mode
@@ -391,7 +413,11 @@ class Engine:
             receiver(message)
 
     def _publish_snapshot(
-        self, seen: Estimate | None, error_mm: Vector | None, latency_s: float
+        self,
+        seen: Estimate | None,
+        error_mm: Vector | None,
+        latency_s: float,
+        image: NDArray[np.uint8] | None,
     ) -> Snapshot:
         waveform = self.rig.coils.waveform
         gains = self.rig.coils.limits.amplifier_a_per_v
@@ -412,7 +438,7 @@ class Engine:
             estimate=seen,
             target_mm=target,
             error_mm=error_mm,
-            field=self._field,
+            field_command=self._field,
             coil_waveform=waveform,
             coil_current_amplitude_a=(cx, cy, cz),
             transducer=self._transducer,
@@ -420,6 +446,7 @@ class Engine:
             loop_latency_s=latency_s,
             truth_position_mm=truth_position,
             truth_axis=truth_axis,
+            image=image,
         )
         self.last = snapshot
         self._publish(snapshot)

@@ -10,6 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from app.field import FieldCommand
 from app.modes import Mode
 from app.vision import Estimate
@@ -34,7 +37,7 @@ class Snapshot:
     estimate: Estimate | None  # None when no frame came
     target_mm: Vector | None
     error_mm: Vector | None  # estimate − target
-    field: FieldCommand
+    field_command: FieldCommand
     coil_waveform: CoilWaveform
     coil_current_amplitude_a: Vector  # set-point amplitude × amplifier gain, per axis
     transducer: GeneratorSettings | None  # the waveform in force while ACOUSTIC, else None
@@ -42,6 +45,7 @@ class Snapshot:
     loop_latency_s: float  # frame in hand → coil command written
     truth_position_mm: Vector | None = None  # simulation: the twin's centre of mass
     truth_axis: Vector | None = None  # simulation: the swimmer's axis, tail → head
+    image: NDArray[np.uint8] | None = field(default=None, repr=False, compare=False)  # the frame
 
 
 Message = Snapshot | Event

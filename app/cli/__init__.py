@@ -11,7 +11,16 @@ import os
 import sys
 from collections.abc import Sequence
 
-from app.cli import bench, campaign, check_rig, force, sim_instrument, simulate, track
+from app.cli import (
+    bench,
+    campaign,
+    check_rig,
+    force,
+    serve,
+    sim_instrument,
+    simulate,
+    track,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -20,7 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Control software and physics twin of a magneto-acoustic microswimmer rig.",
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (force, simulate, bench, sim_instrument, check_rig, campaign, track):
+    for module in (force, simulate, bench, sim_instrument, check_rig, campaign, track, serve):
         module.register(commands)
     return parser
 

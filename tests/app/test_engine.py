@@ -66,7 +66,7 @@ def test_start_holds_the_swimmer_where_it_is_and_drives_the_coils(engine):
         last = engine.step()
     assert last.target_mm == pytest.approx(first.estimate.position_mm)
     assert not last.coil_waveform.is_zero
-    assert last.field.frequency_hz == pytest.approx(-1.97)  # pusher, right-handed: ω < 0
+    assert last.field_command.frequency_hz == pytest.approx(-1.97)  # pusher, right-handed: ω < 0
     assert engine.rig.coils.waveform == last.coil_waveform
 
 

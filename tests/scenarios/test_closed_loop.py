@@ -213,7 +213,7 @@ def test_tracking_lost_beyond_its_grace_ends_in_fault_with_outputs_off():
         assert "lost tracking" in snapshots[-1].fault
         lost = [s for s in snapshots if not s.estimate.found]
         assert len(lost) == pytest.approx(0.5 * FPS, abs=2)  # the grace period, held
-        assert len({s.field for s in lost[:-1]}) == 1
+        assert len({s.field_command for s in lost[:-1]}) == 1
         assert_outputs_zero_and_off(rig)
 
 

@@ -1,0 +1,1 @@
+"""The HTTP and WebSocket API (FastAPI): it talks to the engine only by commands and snapshots."""

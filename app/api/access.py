@@ -1,0 +1,92 @@
+"""Who may do what: tokens with a role, and the operator lock for control calls.
+
+Without tokens in the configuration everyone is an operator (the server then listens on
+loopback only; `helixlab serve` refuses any other address). With tokens, each request presents
+one as `Authorization: Bearer …` or the `helixlab_token` cookie; WebSockets, whose browser API
+cannot set headers, may also use a `token` query parameter. Observers read (state, telemetry,
+video, runs); operators also control. Control calls also need the operator lock's key, by the
+`X-Helixlab-Lock` header or the `helixlab_lock` cookie.
+"""
+
+from __future__ import annotations
+
+import secrets
+from collections.abc import Awaitable, Callable
+from dataclasses import dataclass
+
+from fastapi import HTTPException, Request, WebSocket, status
+
+from app.api.schemas import Role
+from app.config import TokenConfig
+from app.service import Service
+
+TOKEN_COOKIE = "helixlab_token"
+LOCK_COOKIE = "helixlab_lock"
+LOCK_HEADER = "X-Helixlab-Lock"
+RANK: dict[Role, int] = {"observer": 0, "operator": 1}
+
+
+@dataclass(frozen=True)
+class Caller:
+    role: Role
+    name: str
+
+
+class Access:
+    def __init__(self, tokens: list[TokenConfig]) -> None:
+        self._tokens = tokens
+
+    @property
+    def open(self) -> bool:
+        return not self._tokens
+
+    def caller(self, token: str | None) -> Caller | None:
+        if self.open:
+            return Caller("operator", "local")
+        if not token:
+            return None
+        for known in self._tokens:
+            if secrets.compare_digest(known.token.encode(), token.encode()):
+                return Caller(known.role, known.name or known.role)
+        return None
+
+
+def service_of(request: Request | WebSocket) -> Service:
+    service: Service = request.app.state.service
+    return service
+
+
+def _bearer(request: Request | WebSocket) -> str | None:
+    header = request.headers.get("authorization", "")
+    if header.lower().startswith("bearer "):
+        return header[7:].strip()
+    return request.cookies.get(TOKEN_COOKIE)
+
+
+def role(needed: Role) -> Callable[[Request], Awaitable[Caller]]:
+    """A dependency: the caller, if their token carries at least `needed` (401, 403)."""
+
+    async def dependency(request: Request) -> Caller:
+        access: Access = request.app.state.access
+        caller = access.caller(_bearer(request))
+        if caller is None:
+            raise HTTPException(
+                status.HTTP_401_UNAUTHORIZED,
+                "a valid token is needed",
+                headers={"WWW-Authenticate": "Bearer"},
+            )
+        if RANK[caller.role] < RANK[needed]:
+            raise HTTPException(status.HTTP_403_FORBIDDEN, f"{caller.role}s cannot do this")
+        return caller
+
+    return dependency
+
+
+def lock_key(request: Request) -> str | None:
+    return request.headers.get(LOCK_HEADER) or request.cookies.get(LOCK_COOKIE)
+
+
+def websocket_caller(websocket: WebSocket) -> Caller | None:
+    token = _bearer(websocket) or websocket.query_params.get("token")
+    caller: Caller | None = websocket.app.state.access.caller(token)
+    return caller

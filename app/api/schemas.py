@@ -1,0 +1,169 @@
+"""Request and response models of the API, units in every field name."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, Field
+
+from app.campaigns import StepResult
+from app.limits import LimitViolationError
+from app.telemetry import Event, Snapshot
+
+
+class ModeReply(BaseModel):
+    mode: str
+
+
+class InitializeRequest(BaseModel):
+    target_mm: tuple[float, float, float]
+    threshold_mm: float = Field(0.1, gt=0)
+    timeout_s: float = Field(60.0, gt=0)
+
+
+class LockRequest(BaseModel):
+    force: bool = False
+    holder: str = ""
+
+
+class LockReply(BaseModel):
+    key: str
+    holder: str
+    since_s: float
+
+
+class LimitRefusal(BaseModel):
+    limit: str
+    value: float
+    maximum: float
+    unit: str
+    message: str
+
+    @classmethod
+    def of(cls, error: LimitViolationError) -> LimitRefusal:
+        return cls(
+            limit=error.limit,
+            value=error.value,
+            maximum=error.maximum,
+            unit=error.unit,
+            message=str(error),
+        )
+
+
+class AcousticPreview(BaseModel):
+    generator_vpp: float
+    transducer_vpp: float
+    duty: float
+    mean_power_mw: float
+    transducer_max_vpp: float
+    mean_power_max_mw: float
+    rf_max_input_vpp: float
+    allowed: bool
+    refusal: str | None
+
+
+class CampaignSubmitted(BaseModel):
+    id: str
+    status: str
+
+
+class CampaignReply(BaseModel):
+    id: str
+    name: str
+    status: str
+    submitted_at: str
+    step: int
+    steps: int
+    runs: list[str]
+    results: list[dict[str, Any]]
+
+
+class RunReply(BaseModel):
+    id: str
+    status: str
+    started_at: str
+    ended_at: str | None
+    reason: str | None
+    frames: int
+    campaign_id: str | None
+    files: list[str] = []
+    header: dict[str, Any] | None = None
+
+
+class StateReply(BaseModel):
+    mode: str
+    frame: int
+    time_s: float
+    fault: str | None
+    target_mm: tuple[float, float, float] | None
+    estimate: dict[str, Any] | None
+    instruments: dict[str, Any]
+    limits: dict[str, Any]
+    lock: dict[str, Any] | None
+    active_run: str | None
+    active_campaign: str | None
+
+
+Role = Literal["observer", "operator"]
+
+
+def estimate_json(snapshot: Snapshot) -> dict[str, Any] | None:
+    e = snapshot.estimate
+    if e is None:
+        return None
+    return {
+        "found": e.found,
+        "x_mm": e.x_mm,
+        "y_mm": e.y_mm,
+        "z_mm": e.z_mm,
+        "found_xy": e.found_xy,
+        "found_xz": e.found_xz,
+        "x_disagreement_mm": e.x_disagreement_mm,
+    }
+
+
+def telemetry_json(s: Snapshot) -> dict[str, Any]:
+    f = s.field_command
+    transducer = None
+    if s.transducer is not None:
+        t = s.transducer
+        burst = None if t.burst is None else {"cycles": t.burst.cycles, "rate_hz": t.burst.rate_hz}
+        transducer = {
+            "frequency_hz": t.frequency_hz,
+            "amplitude_vpp": t.amplitude_vpp,
+            "burst": burst,
+        }
+    return {
+        "type": "telemetry",
+        "frame": s.frame,
+        "time_s": s.time_s,
+        "mode": s.mode.value,
+        "estimate": estimate_json(s),
+        "target_mm": s.target_mm,
+        "error_mm": s.error_mm,
+        "field": {
+            "field_mt": f.field_t * 1e3,
+            "frequency_hz": f.frequency_hz,
+            "tilt_y": f.tilt_y,
+            "tilt_z": f.tilt_z,
+        },
+        "coil_current_amplitude_a": s.coil_current_amplitude_a,
+        "transducer": transducer,
+        "fault": s.fault,
+        "loop_latency_ms": s.loop_latency_s * 1e3,
+        "truth_position_mm": s.truth_position_mm,
+    }
+
+
+def event_json(e: Event) -> dict[str, Any]:
+    return {
+        "type": "event",
+        "frame": e.frame,
+        "time_s": e.time_s,
+        "kind": e.kind,
+        "detail": e.detail,
+    }
+
+
+def results_json(results: list[StepResult]) -> list[dict[str, Any]]:
+    return [r.__dict__ for r in results]

@@ -1,0 +1,118 @@
+"""WebSockets: telemetry (state changes, events, per-frame snapshots) and JPEG video.
+
+Each client holds only the latest snapshot; a slow client skips frames, never slows the
+engine (the engine thread hands each message to the event loop once, `service.Hub`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+
+import cv2
+import numpy as np
+from fastapi import APIRouter, WebSocket, WebSocketDisconnect, status
+from numpy.typing import NDArray
+
+from app.api.access import service_of, websocket_caller
+from app.api.schemas import event_json, telemetry_json
+from app.service import Subscriber
+from app.telemetry import Snapshot
+from app.vision import VisionSettings
+
+router = APIRouter(prefix="/api/v1/ws")
+JPEG_QUALITY = 85
+GREEN, RED, BLUE = (0, 200, 0), (0, 0, 255), (255, 128, 0)
+
+
+async def _accepted(websocket: WebSocket) -> bool:
+    if websocket_caller(websocket) is None:
+        await websocket.close(
+            code=status.WS_1008_POLICY_VIOLATION, reason="a valid token is needed"
+        )
+        return False
+    await websocket.accept()
+    return True
+
+
+async def _latest(subscriber: Subscriber) -> None:
+    await subscriber.ready.wait()
+    subscriber.ready.clear()
+
+
+@router.websocket("/telemetry")
+async def telemetry(websocket: WebSocket, every: int = 1) -> None:
+    """`every=n`: one snapshot in n (events always)."""
+    if not await _accepted(websocket):
+        return
+    hub = service_of(websocket).hub
+    subscriber = hub.attach(every)
+    try:
+        while True:
+            await _latest(subscriber)
+            while subscriber.events:
+                await websocket.send_json(event_json(subscriber.events.popleft()))
+            snapshot, subscriber.latest = subscriber.latest, None
+            if snapshot is not None:
+                await websocket.send_json(telemetry_json(snapshot))
+    except (WebSocketDisconnect, RuntimeError):
+        pass
+    finally:
+        hub.detach(subscriber)
+
+
+def overlay(
+    snapshot: Snapshot, image: NDArray[np.uint8], settings: VisionSettings
+) -> NDArray[np.uint8]:
+    """The frame in colour with the two regions, the detected swimmer and the target."""
+    picture = np.asarray(cv2.cvtColor(image, cv2.COLOR_GRAY2BGR), dtype=np.uint8)
+    xy, xz, mm_per_px = settings.xy, settings.xz, settings.mm_per_px
+    for region in (xy, xz):
+        cv2.rectangle(
+            picture,
+            (region.x, region.y),
+            (region.x + region.width - 1, region.y + region.height - 1),
+            BLUE,
+            1,
+        )
+
+    def mark(position: tuple[float, float, float], colour: tuple[int, int, int]) -> None:
+        """At the pixels the vision's formula maps `position` to, in both views."""
+        x, y, z = position
+        for region, lateral, sign in ((xy, y, settings.y_sign), (xz, z, settings.z_sign)):
+            column = region.x + (x - settings.x_origin_mm) / mm_per_px
+            row = region.y + 0.5 * (region.height - 1) + sign * lateral / mm_per_px
+            cv2.drawMarker(picture, (round(column), round(row)), colour, cv2.MARKER_CROSS, 15, 2)
+
+    if snapshot.estimate is not None and snapshot.estimate.position_mm is not None:
+        mark(snapshot.estimate.position_mm, GREEN)
+    if snapshot.target_mm is not None:
+        mark(snapshot.target_mm, RED)
+    return picture
+
+
+@router.websocket("/video")
+async def video(websocket: WebSocket, overlay_on: bool = False, every: int = 1) -> None:
+    """JPEG frames as binary messages; `overlay_on=true` draws regions, swimmer and target."""
+    if not await _accepted(websocket):
+        return
+    service = service_of(websocket)
+    settings = service.engine.vision
+    subscriber = service.hub.attach(every)
+    try:
+        while True:
+            await _latest(subscriber)
+            subscriber.events.clear()
+            snapshot, subscriber.latest = subscriber.latest, None
+            if snapshot is None or snapshot.image is None:
+                continue
+
+            def encode(s: Snapshot = snapshot, image: NDArray[np.uint8] = snapshot.image) -> bytes:
+                picture = overlay(s, image, settings) if overlay_on else image
+                ok, data = cv2.imencode(".jpg", picture, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+                return bytes(data) if ok else b""
+
+            await websocket.send_bytes(await asyncio.to_thread(encode))
+    except (WebSocketDisconnect, RuntimeError):
+        pass
+    finally:
+        service.hub.detach(subscriber)

@@ -1,0 +1,149 @@
+"""The run catalog: one SQLite file (WAL) indexing runs and campaigns under the data root.
+
+Each run's own files are the record; the catalog is the index and the campaign queue. Opening
+it after a crash marks whatever was running as interrupted — its files stay as written.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS runs (
+    id TEXT PRIMARY KEY,
+    directory TEXT NOT NULL,
+    started_at TEXT NOT NULL,
+    ended_at TEXT,
+    status TEXT NOT NULL,          -- running, completed, fault, interrupted
+    reason TEXT,
+    frames INTEGER NOT NULL DEFAULT 0,
+    campaign_id TEXT
+);
+CREATE TABLE IF NOT EXISTS campaigns (
+    id TEXT PRIMARY KEY,
+    submitted_at TEXT NOT NULL,
+    name TEXT NOT NULL,
+    spec TEXT NOT NULL,            -- the campaign as submitted (JSON)
+    status TEXT NOT NULL,  -- queued, running, paused, completed, failed, aborted, interrupted
+    step INTEGER NOT NULL DEFAULT 0,
+    steps INTEGER NOT NULL,
+    results TEXT NOT NULL DEFAULT '[]'
+);
+"""
+
+
+def now_iso() -> str:
+    return datetime.now(UTC).isoformat(timespec="milliseconds")
+
+
+class Catalog:
+    def __init__(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._db = sqlite3.connect(path, check_same_thread=False, isolation_level=None)
+        self._db.row_factory = sqlite3.Row
+        self._lock = threading.Lock()
+        with self._transaction() as db:
+            db.execute("PRAGMA journal_mode=WAL")
+            db.execute("PRAGMA synchronous=NORMAL")
+            db.executescript(SCHEMA)
+
+    @contextmanager
+    def _transaction(self) -> Iterator[sqlite3.Connection]:
+        with self._lock:
+            yield self._db
+
+    def close(self) -> None:
+        with self._lock:
+            self._db.close()
+
+    def recover(self) -> list[str]:
+        """After a crash: runs and campaigns left running are marked interrupted."""
+        with self._transaction() as db:
+            ids = [r["id"] for r in db.execute("SELECT id FROM runs WHERE status = 'running'")]
+            db.execute(
+                "UPDATE runs SET status = 'interrupted', ended_at = ?, reason = ? "
+                "WHERE status = 'running'",
+                (now_iso(), "the server stopped during the run"),
+            )
+            db.execute("UPDATE campaigns SET status = 'interrupted' WHERE status = 'running'")
+        return ids
+
+    # --- runs -----------------------------------------------------------------------------
+
+    def add_run(self, run_id: str, directory: Path, campaign_id: str | None) -> None:
+        with self._transaction() as db:
+            db.execute(
+                "INSERT INTO runs (id, directory, started_at, status, campaign_id) "
+                "VALUES (?, ?, ?, 'running', ?)",
+                (run_id, str(directory), now_iso(), campaign_id),
+            )
+
+    def finish_run(self, run_id: str, status: str, reason: str, frames: int) -> None:
+        with self._transaction() as db:
+            db.execute(
+                "UPDATE runs SET status = ?, reason = ?, frames = ?, ended_at = ? WHERE id = ?",
+                (status, reason, frames, now_iso(), run_id),
+            )
+
+    def runs(self) -> list[dict[str, Any]]:
+        with self._transaction() as db:
+            return [dict(r) for r in db.execute("SELECT * FROM runs ORDER BY started_at DESC")]
+
+    def run(self, run_id: str) -> dict[str, Any] | None:
+        with self._transaction() as db:
+            row = db.execute("SELECT * FROM runs WHERE id = ?", (run_id,)).fetchone()
+        return None if row is None else dict(row)
+
+    # --- campaigns ------------------------------------------------------------------------
+
+    def add_campaign(self, campaign_id: str, name: str, spec: dict[str, Any], steps: int) -> None:
+        with self._transaction() as db:
+            db.execute(
+                "INSERT INTO campaigns (id, submitted_at, name, spec, status, steps) "
+                "VALUES (?, ?, ?, ?, 'queued', ?)",
+                (campaign_id, now_iso(), name, json.dumps(spec), steps),
+            )
+
+    def update_campaign(self, campaign_id: str, **fields: Any) -> None:
+        if "results" in fields:
+            fields["results"] = json.dumps(fields["results"])
+        assignments = ", ".join(f"{name} = ?" for name in fields)
+        with self._transaction() as db:
+            db.execute(
+                f"UPDATE campaigns SET {assignments} WHERE id = ?",  # names are ours, not input
+                (*fields.values(), campaign_id),
+            )
+
+    def campaigns(self, status: str | None = None) -> list[dict[str, Any]]:
+        query, args = "SELECT * FROM campaigns", []
+        if status is not None:
+            query, args = query + " WHERE status = ?", [status]
+        with self._transaction() as db:
+            rows = db.execute(query + " ORDER BY submitted_at", args).fetchall()
+        return [_campaign(r) for r in rows]
+
+    def campaign(self, campaign_id: str) -> dict[str, Any] | None:
+        with self._transaction() as db:
+            row = db.execute("SELECT * FROM campaigns WHERE id = ?", (campaign_id,)).fetchone()
+        return None if row is None else _campaign(row)
+
+    def campaign_runs(self, campaign_id: str) -> list[str]:
+        with self._transaction() as db:
+            rows = db.execute(
+                "SELECT id FROM runs WHERE campaign_id = ? ORDER BY started_at", (campaign_id,)
+            )
+            return [r["id"] for r in rows]
+
+
+def _campaign(row: sqlite3.Row) -> dict[str, Any]:
+    result = dict(row)
+    result["spec"] = json.loads(result["spec"])
+    result["results"] = json.loads(result["results"])
+    return result

@@ -1,0 +1,77 @@
+"""`helixlab serve`: the rig behind the REST/WebSocket API (OpenAPI docs at /docs).
+
+Without --config it serves the simulated rig, paced by the wall clock (the SCPI simulator runs
+in-process on loopback). Runs are recorded under the data root: --data-dir, else
+$HELIXLAB_DATA_DIR, else $XDG_DATA_HOME/helixlab (~/.local/share/helixlab). On any address
+but loopback it refuses to start unless the configuration has access tokens. All outputs are
+zero and off at start-up and at shutdown (Ctrl-C, SIGTERM).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ipaddress
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+from app.config import load_config
+
+
+def register(commands: Any) -> None:
+    p = commands.add_parser(
+        "serve",
+        help="serve the rig's API (the simulated rig without --config)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--config", type=Path, help="the rig's TOML file")
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--port", type=int, default=8000)
+    p.add_argument("--data-dir", type=Path, help="where runs and the catalog are kept")
+    p.add_argument(
+        "--virtual-time", action="store_true", help="simulation as fast as the CPU allows (tests)"
+    )
+    p.set_defaults(handler=run)
+
+
+def data_root(argument: Path | None) -> Path:
+    if argument is not None:
+        return argument
+    if os.environ.get("HELIXLAB_DATA_DIR"):
+        return Path(os.environ["HELIXLAB_DATA_DIR"])
+    base = os.environ.get("XDG_DATA_HOME") or Path.home() / ".local" / "share"
+    return Path(base) / "helixlab"
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def run(args: argparse.Namespace) -> int:
+    config = load_config(args.config)
+    if not is_loopback(args.host) and not config.server.tokens:
+        raise ValueError(
+            f"refusing to serve on {args.host} without access tokens: add [[server.tokens]] "
+            "to the configuration, or serve on 127.0.0.1"
+        )
+    import uvicorn  # the server's own dependencies, loaded only to serve
+
+    from app.api.app import create_app
+    from app.service import Service
+
+    root = data_root(args.data_dir)
+    service = Service(config, root, virtual_time=args.virtual_time)
+    print(
+        f"helixlab: serving on http://{args.host}:{args.port} (docs at /docs); data in {root}",
+        file=sys.stderr,
+        flush=True,
+    )
+    uvicorn.run(create_app(service), host=args.host, port=args.port, log_level="warning")
+    return 0

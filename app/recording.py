@@ -1,0 +1,292 @@
+"""Recording: every run in its own directory under the data root, written as it happens.
+
+A run starts when INITIALIZE reaches its target (as in the lab) or on request, and ends when
+the engine goes IDLE (completed) or FAULT (fault). Its directory holds:
+
+- `video/segment-NNNNN.avi`: lossless FFV1, a new segment every `segment_s` (2 s), so a kill
+  loses at most the segment being written;
+- `telemetry.csv`: one row per frame, flushed as it goes;
+- `events.jsonl`: one JSON line per event, each with its frame number, fsynced;
+- `run.json`: the configuration snapshot, versions, start, and (at the end) the outcome.
+
+The engine thread only queues messages (`__call__`); a writer thread does the writing, so a
+slow disk never slows the loop.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import os
+import platform
+import queue
+import secrets
+import threading
+from datetime import UTC, datetime
+from importlib import metadata
+from pathlib import Path
+from typing import IO, Any
+
+import cv2
+import numpy as np
+
+from app.catalog import Catalog, now_iso
+from app.modes import Mode
+from app.telemetry import Event, Message, Snapshot
+
+log = logging.getLogger(__name__)
+TELEMETRY_COLUMNS = [
+    "frame",
+    "time_s",
+    "mode",
+    "found",
+    "x_mm",
+    "y_mm",
+    "z_mm",
+    "target_x_mm",
+    "target_y_mm",
+    "target_z_mm",
+    "error_x_mm",
+    "error_y_mm",
+    "error_z_mm",
+    "field_mt",
+    "frequency_hz",
+    "tilt_y",
+    "tilt_z",
+    "coil_x_a",
+    "coil_y_a",
+    "coil_z_a",
+    "transducer_on",
+    "loop_latency_ms",
+    "truth_x_mm",
+    "truth_y_mm",
+    "truth_z_mm",
+]
+_START = object()  # a request to start recording at the next frame
+_CLOSE = object()
+
+
+def versions() -> dict[str, str]:
+    names = ("helixlab", "numpy", "scipy", "numba", "opencv-python-headless", "pydantic")
+    found = {"python": platform.python_version()}
+    for name in names:
+        try:
+            found[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            found[name] = "not installed"
+    return found
+
+
+def new_run_id() -> str:
+    return datetime.now(UTC).strftime("%Y%m%d-%H%M%S-") + secrets.token_hex(2)
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+def telemetry_row(s: Snapshot) -> list[str]:
+    e = s.estimate
+    position = (e.position_mm if e is not None else None) or (None, None, None)
+    target = s.target_mm or (None, None, None)
+    error = s.error_mm or (None, None, None)
+    truth = s.truth_position_mm or (None, None, None)
+    f = s.field_command
+    values = [
+        s.frame,
+        s.time_s,
+        s.mode.value,
+        int(e is not None and e.found),
+        *position,
+        *target,
+        *error,
+        f.field_t * 1e3,
+        f.frequency_hz,
+        f.tilt_y,
+        f.tilt_z,
+        *s.coil_current_amplitude_a,
+        int(s.transducer is not None),
+        s.loop_latency_s * 1e3,
+        *truth,
+    ]
+    return [_cell(v) for v in values]
+
+
+class Run:
+    """One run's open files."""
+
+    def __init__(
+        self,
+        root: Path,
+        config: dict[str, Any],
+        fps: float,
+        segment_s: float,
+        reason: str,
+        campaign_id: str | None,
+    ) -> None:
+        self.id = new_run_id()
+        self.directory = root / self.id
+        (self.directory / "video").mkdir(parents=True)
+        self.fps = fps
+        self.frames_per_segment = max(1, round(segment_s * fps))
+        self.frames = 0
+        self._segment: cv2.VideoWriter | None = None
+        self._segment_index = 0
+        self._telemetry: IO[str] = (self.directory / "telemetry.csv").open("w", newline="")
+        self._table = csv.writer(self._telemetry)
+        self._table.writerow(TELEMETRY_COLUMNS)
+        self._telemetry.flush()
+        self._events: IO[str] = (self.directory / "events.jsonl").open("a")
+        self.header = {
+            "id": self.id,
+            "started_at": now_iso(),
+            "reason": reason,
+            "campaign_id": campaign_id,
+            "fps": fps,
+            "versions": versions(),
+            "config": config,
+            "outcome": None,
+        }
+        self._write_header()
+
+    def _write_header(self) -> None:
+        temporary = self.directory / "run.json.tmp"
+        temporary.write_text(json.dumps(self.header, indent=2, default=str))
+        os.replace(temporary, self.directory / "run.json")
+
+    def frame(self, snapshot: Snapshot) -> None:
+        if snapshot.image is not None:
+            self._video(snapshot.image)
+        self._table.writerow(telemetry_row(snapshot))
+        self._telemetry.flush()
+        self.frames += 1
+
+    def _video(self, image: np.ndarray) -> None:
+        if self._segment is None or self.frames % self.frames_per_segment == 0:
+            if self._segment is not None:
+                self._segment.release()
+            path = self.directory / "video" / f"segment-{self._segment_index:05d}.avi"
+            height, width = image.shape[:2]
+            fourcc = cv2.VideoWriter.fourcc(*"FFV1")
+            self._segment = cv2.VideoWriter(str(path), fourcc, self.fps, (width, height), False)
+            self._segment_index += 1
+        self._segment.write(image)
+
+    def event(self, event: Event) -> None:
+        line = json.dumps(
+            {"frame": event.frame, "time_s": event.time_s, "kind": event.kind, **event.detail},
+            default=str,
+        )
+        self._events.write(line + "\n")
+        self._events.flush()
+        os.fsync(self._events.fileno())
+
+    def close(self, outcome: str, reason: str) -> None:
+        if self._segment is not None:
+            self._segment.release()
+        self._telemetry.close()
+        self._events.close()
+        self.header.update(
+            outcome=outcome, outcome_reason=reason, ended_at=now_iso(), frames=self.frames
+        )
+        self._write_header()
+
+
+class Recorder:
+    """Subscribes to the engine; opens and closes runs; records them in the catalog."""
+
+    def __init__(
+        self,
+        data_root: Path,
+        catalog: Catalog,
+        config: dict[str, Any],
+        fps: float,
+        segment_s: float = 2.0,
+    ) -> None:
+        self.runs_root = data_root / "runs"
+        self.runs_root.mkdir(parents=True, exist_ok=True)
+        self.catalog = catalog
+        self.config = config
+        self.fps = fps
+        self.segment_s = segment_s
+        self.campaign_id: str | None = None  # runs made while a campaign runs belong to it
+        self.active: Run | None = None
+        self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self._start_requested = False
+        self._thread = threading.Thread(target=self._write, name="recorder", daemon=True)
+        self._thread.start()
+
+    def __call__(self, message: Message) -> None:
+        self._queue.put(message)
+
+    def request_start(self) -> None:
+        """Start recording at the next frame, whatever the mode (an operator's request)."""
+        self._queue.put(_START)
+
+    def close(self) -> None:
+        """Close the open run (as completed) and stop the writer, after what is queued."""
+        self._queue.put(_CLOSE)
+        self._thread.join(timeout=30)
+
+    def _write(self) -> None:
+        while True:
+            item = self._queue.get()
+            try:
+                if item is _CLOSE:
+                    self._finish("completed", "the server stopped")
+                    return
+                if item is _START:
+                    self._start_requested = True
+                elif isinstance(item, Event):
+                    self._on_event(item)
+                elif isinstance(item, Snapshot):
+                    if self.active is None and self._start_requested:
+                        self._open("requested")
+                    if self.active is not None:
+                        self.active.frame(item)
+            except Exception:  # a full disk must not kill the writer silently
+                log.exception("recording failed")
+
+    def _on_event(self, event: Event) -> None:
+        if event.kind == "mode":
+            mode = event.detail.get("mode")
+            if self.active is None and event.detail.get("reason") == "target reached":
+                self._open("initialize reached its target")
+            elif mode in (Mode.IDLE.value, Mode.FAULT.value) and self.active is not None:
+                self.active.event(event)
+                status = "completed" if mode == Mode.IDLE.value else "fault"
+                self._finish(status, str(event.detail.get("reason", "")))
+                return
+        if self.active is not None:
+            self.active.event(event)
+
+    def _open(self, reason: str) -> None:
+        self._start_requested = False
+        run = Run(self.runs_root, self.config, self.fps, self.segment_s, reason, self.campaign_id)
+        self.catalog.add_run(run.id, run.directory, self.campaign_id)
+        self.active = run
+
+    def _finish(self, status: str, reason: str) -> None:
+        if self.active is None:
+            return
+        run, self.active = self.active, None
+        run.close(status, reason)
+        self.catalog.finish_run(run.id, status, reason, run.frames)
+
+
+def mark_interrupted(directory: Path) -> None:
+    """After a crash: the run's header says so; everything else stays as written."""
+    path = directory / "run.json"
+    try:
+        header = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return  # killed before its header was complete: the catalog still says interrupted
+    header.update(outcome="interrupted", outcome_reason="the server stopped during the run")
+    temporary = directory / "run.json.tmp"
+    temporary.write_text(json.dumps(header, indent=2, default=str))
+    os.replace(temporary, path)

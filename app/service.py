@@ -1,0 +1,289 @@
+"""The running rig behind the API: the engine in its own thread, the recorder, the catalog, the
+campaign queue, the operator lock, and the fan-out of telemetry to WebSocket clients.
+
+Start-up: the catalog marks runs and campaigns a crash left open as interrupted, the rig is
+assembled (outputs zero and off), the engine thread starts. `close()`: campaigns stop, the
+engine stops (transducer off, coils ramped to zero), the open run is closed, the catalog
+updated — the same on SIGINT/SIGTERM (uvicorn's lifespan) as on any error.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import secrets
+import threading
+import time
+from collections import deque
+from concurrent.futures import Future
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from app.campaigns import Campaign, CampaignControl, CampaignRunner, ThreadedEngine
+from app.catalog import Catalog
+from app.clock import WallClock
+from app.config import RigConfig
+from app.engine import Command, Engine, Note, Stop
+from app.recording import Recorder, mark_interrupted
+from app.rig import Rig, assemble
+from app.telemetry import Event, Message, Snapshot
+
+log = logging.getLogger(__name__)
+
+
+# --- the operator lock -----------------------------------------------------------------------
+
+
+@dataclass
+class Lock:
+    key: str
+    holder: str
+    since_s: float
+
+
+class OperatorLock:
+    """One controlling client at a time. Its key is a secret the holder presents."""
+
+    def __init__(self) -> None:
+        self._held: Lock | None = None
+        self._mutex = threading.Lock()
+
+    @property
+    def held(self) -> Lock | None:
+        return self._held
+
+    def take(self, holder: str, force: bool) -> tuple[Lock, Lock | None]:
+        """The new lock, and the one it displaced (taking a held lock needs `force`)."""
+        with self._mutex:
+            previous = self._held
+            if previous is not None and not force:
+                raise PermissionError(f"the lock is held by {previous.holder or 'another client'}")
+            self._held = Lock(secrets.token_urlsafe(24), holder, time.time())
+            return self._held, previous
+
+    def release(self, key: str | None) -> None:
+        with self._mutex:
+            if self._held is None or self.holds(key):
+                self._held = None
+            else:
+                raise PermissionError("only the holder can release the lock")
+
+    def holds(self, key: str | None) -> bool:
+        held = self._held
+        return held is not None and key is not None and secrets.compare_digest(held.key, key)
+
+
+# --- WebSocket fan-out -----------------------------------------------------------------------
+
+
+@dataclass(eq=False)  # compared and hashed by identity: one per client
+class Subscriber:
+    """One WebSocket client: the latest snapshot (older ones are skipped) and its events."""
+
+    every: int = 1  # send every n-th snapshot
+    latest: Snapshot | None = None
+    events: deque[Event] = field(default_factory=lambda: deque(maxlen=1000))
+    ready: asyncio.Event = field(default_factory=asyncio.Event)
+
+
+class Hub:
+    """The engine thread hands each message to the event loop once; the loop fans it out."""
+
+    def __init__(self) -> None:
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._subscribers: set[Subscriber] = set()
+
+    def bind(self, loop: asyncio.AbstractEventLoop) -> None:
+        self._loop = loop
+
+    def publish(self, message: Message) -> None:
+        """On the engine thread: never blocks, whatever the clients do."""
+        loop = self._loop
+        if loop is not None and self._subscribers:
+            with contextlib.suppress(RuntimeError):  # the loop has closed: shutting down
+                loop.call_soon_threadsafe(self._distribute, message)
+
+    def _distribute(self, message: Message) -> None:
+        for subscriber in self._subscribers:
+            if isinstance(message, Event):
+                subscriber.events.append(message)
+            elif message.frame % subscriber.every == 0:
+                subscriber.latest = message
+            else:
+                continue
+            subscriber.ready.set()
+
+    def attach(self, every: int = 1) -> Subscriber:
+        subscriber = Subscriber(every=max(1, every))
+        self._subscribers.add(subscriber)
+        return subscriber
+
+    def detach(self, subscriber: Subscriber) -> None:
+        self._subscribers.discard(subscriber)
+
+    @property
+    def clients(self) -> int:
+        return len(self._subscribers)
+
+
+# --- campaigns -------------------------------------------------------------------------------
+
+
+class CampaignQueue:
+    """Runs queued campaigns one after another in a worker thread; the queue is the catalog's,
+    so it survives restarts."""
+
+    def __init__(self, catalog: Catalog, engine: Engine, recorder: Recorder) -> None:
+        self.catalog = catalog
+        self.engine = engine
+        self.recorder = recorder
+        self.active_id: str | None = None
+        self._control = CampaignControl()
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._work, name="campaigns", daemon=True)
+        self._thread.start()
+
+    def submit(self, campaign: Campaign) -> str:
+        campaign_id = "c-" + secrets.token_hex(4)
+        spec = campaign.model_dump(mode="json")
+        self.catalog.add_campaign(campaign_id, campaign.name, spec, len(campaign.expanded()))
+        self._wake.set()
+        return campaign_id
+
+    def pause(self, campaign_id: str) -> None:
+        self._for_active_or_queued(campaign_id, "paused")
+
+    def resume(self, campaign_id: str) -> None:
+        record = self._existing(campaign_id)
+        if campaign_id == self.active_id:
+            self._control.paused.clear()
+            self.catalog.update_campaign(campaign_id, status="running")
+        elif record["status"] == "paused":
+            self.catalog.update_campaign(campaign_id, status="queued")
+            self._wake.set()
+
+    def abort(self, campaign_id: str) -> None:
+        record = self._existing(campaign_id)
+        if campaign_id == self.active_id:
+            self._control.aborted.set()
+        elif record["status"] in ("queued", "paused"):
+            self.catalog.update_campaign(campaign_id, status="aborted")
+
+    def abort_active(self) -> None:
+        if self.active_id is not None:
+            self._control.aborted.set()
+
+    def _for_active_or_queued(self, campaign_id: str, status: str) -> None:
+        record = self._existing(campaign_id)
+        if campaign_id == self.active_id:
+            self._control.paused.set()
+            self.catalog.update_campaign(campaign_id, status=status)
+        elif record["status"] == "queued":
+            self.catalog.update_campaign(campaign_id, status=status)
+
+    def _existing(self, campaign_id: str) -> dict[str, Any]:
+        record = self.catalog.campaign(campaign_id)
+        if record is None:
+            raise KeyError(campaign_id)
+        return record
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._control.aborted.set()
+        self._wake.set()
+        self._thread.join(timeout=30)
+
+    def _work(self) -> None:
+        while not self._stop.is_set():
+            queued = self.catalog.campaigns("queued")
+            if not queued:
+                self._wake.wait(timeout=1.0)
+                self._wake.clear()
+                continue
+            self._run(queued[0])
+
+    def _run(self, record: dict[str, Any]) -> None:
+        campaign_id = record["id"]
+        campaign = Campaign.model_validate(record["spec"])
+        self._control = CampaignControl()
+        self.active_id = campaign_id
+        self.recorder.campaign_id = campaign_id
+        self.catalog.update_campaign(campaign_id, status="running", step=0)
+        link = ThreadedEngine(self.engine)
+
+        def progress(index: int, total: int, action: str) -> None:
+            self.catalog.update_campaign(campaign_id, step=index)
+
+        status = "failed"
+        results: list[dict[str, Any]] = []
+        try:
+            outcomes = CampaignRunner(link, progress, self._control).run(campaign)
+            results = [r.__dict__ for r in outcomes]
+            if self._control.aborted.is_set():
+                status = "aborted"
+            elif all(r.outcome in ("reached", "done") for r in outcomes):
+                status = "completed"
+        except Exception:
+            log.exception("campaign %s failed", campaign_id)
+        finally:
+            link.close()
+            self.recorder.campaign_id = None
+            self.active_id = None
+            steps = len(campaign.expanded())
+            self.catalog.update_campaign(campaign_id, status=status, step=steps, results=results)
+
+
+# --- the service ------------------------------------------------------------------------------
+
+
+class Service:
+    def __init__(self, config: RigConfig, data_root: Path, *, virtual_time: bool = False) -> None:
+        self.config = config
+        self.data_root = data_root
+        self.catalog = Catalog(data_root / "catalog.sqlite")
+        for run_id in self.catalog.recover():
+            run = self.catalog.run(run_id)
+            if run is not None:
+                mark_interrupted(Path(run["directory"]))
+        self.rig: Rig = assemble(config, pace=None if virtual_time else WallClock())
+        try:
+            self.engine = Engine(self.rig)
+            self.recorder = Recorder(
+                data_root,
+                self.catalog,
+                config.model_dump(mode="json"),
+                config.camera.fps,
+                config.server.video_segment_s,
+            )
+            self.engine.subscribe(self.recorder)
+            self.hub = Hub()
+            self.engine.subscribe(self.hub.publish)
+            self.lock = OperatorLock()
+            self.campaigns = CampaignQueue(self.catalog, self.engine, self.recorder)
+            self._thread = threading.Thread(target=self.engine.run, name="engine", daemon=True)
+            self._thread.start()
+        except BaseException:
+            self.rig.close()
+            raise
+
+    def command(self, command: Command) -> Future[Any]:
+        return self.engine.submit(command)
+
+    def note(self, kind: str, **detail: Any) -> None:
+        self.engine.submit(Note(kind, tuple(detail.items())))
+
+    def emergency_stop(self) -> Future[Any]:
+        self.campaigns.abort_active()
+        return self.engine.submit(Stop())
+
+    def close(self) -> None:
+        """Campaigns stopped, the engine stopped with outputs off, the run closed."""
+        self.campaigns.stop()
+        self.engine.shutdown()
+        self._thread.join(timeout=30)
+        self.rig.close()
+        self.recorder.close()
+        self.catalog.close()

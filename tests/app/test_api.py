@@ -1,0 +1,201 @@
+"""The API end to end: the app around a running service on the simulated rig in virtual time."""
+
+import time
+
+import cv2
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from app.api.app import create_app
+from app.config import RigConfig
+from app.service import Service
+from tests.polling import wait_for
+
+OBSERVER = "observer-token-0123456789"
+OPERATOR = "operator-token-0123456789"
+TOKENS = [{"token": OBSERVER, "role": "observer"}, {"token": OPERATOR, "role": "operator"}]
+
+
+def client_for(tmp_path, **config) -> TestClient:
+    service = Service(RigConfig.model_validate(config), tmp_path, virtual_time=True)
+    return TestClient(create_app(service))
+
+
+@pytest.fixture
+def client(tmp_path):
+    with client_for(tmp_path) as c:
+        yield c
+
+
+def locked(client: TestClient) -> dict[str, str]:
+    reply = client.post("/api/v1/lock", json={"holder": "test"})
+    assert reply.status_code == 200, reply.text
+    return {"X-Helixlab-Lock": reply.json()["key"]}
+
+
+def test_the_access_matrix(tmp_path):
+    with client_for(tmp_path, server={"tokens": TOKENS}) as client:
+        observer = {"Authorization": f"Bearer {OBSERVER}"}
+        operator = {"Authorization": f"Bearer {OPERATOR}"}
+        assert client.get("/api/v1/state").status_code == 401
+        assert (
+            client.get("/api/v1/state", headers={"Authorization": "Bearer nope"}).status_code == 401
+        )
+        assert client.get("/api/v1/state", headers=observer).status_code == 200
+        assert client.post("/api/v1/start", headers=observer).status_code == 403
+        assert client.post("/api/v1/lock", json={}, headers=observer).status_code == 403
+        assert client.post("/api/v1/start", headers=operator).status_code == 423
+        key = client.post("/api/v1/lock", json={}, headers=operator).json()["key"]
+        control = operator | {"X-Helixlab-Lock": key}
+        refused = client.post("/api/v1/acoustic/on", headers=control)
+        assert refused.status_code == 409
+        assert refused.json()["detail"]["mode"] == "IDLE"
+        loud = {"frequency_hz": 3.5e6, "amplitude_vpp": 0.3, "burst": None}
+        too_loud = client.put("/api/v1/settings/acoustic", json=loud, headers=control)
+        assert too_loud.status_code == 422
+        assert too_loud.json()["detail"]["limit"] == "transducer mean power"
+        assert (
+            client.get("/api/v1/settings/acoustic", headers=observer).json()["amplitude_vpp"] == 0.1
+        )
+        assert client.post("/api/v1/start", headers=control).json() == {"mode": "START"}
+        # the lock is also a cookie, set by POST /lock (the browser's way)
+        assert client.post("/api/v1/acoustic/on", headers=operator).json() == {"mode": "ACOUSTIC"}
+
+
+def test_a_held_lock_is_taken_only_by_force_and_that_is_recorded(client):
+    locked(client)
+    client.cookies.clear()
+    assert client.post("/api/v1/lock", json={"holder": "other"}).status_code == 409
+    forced = client.post("/api/v1/lock", json={"holder": "other", "force": True})
+    assert forced.status_code == 200
+    with client.websocket_connect("/api/v1/ws/telemetry") as ws:
+        client.post("/api/v1/lock", json={"holder": "third", "force": True})
+        kinds = set()
+        for _ in range(200):
+            message = ws.receive_json()
+            if message["type"] == "event":
+                kinds.add(message["kind"])
+            if "lock_forced" in kinds:
+                break
+        assert "lock_forced" in kinds
+
+
+def test_preview_derives_the_transducer_drive_without_applying(client):
+    waveform = {
+        "frequency_hz": 3.5e6,
+        "amplitude_vpp": 0.14,
+        "burst": {"cycles": 5, "rate_hz": 5e3},
+    }
+    preview = client.post("/api/v1/settings/acoustic/preview", json=waveform).json()
+    gain = 10 ** (55 / 20)
+    assert preview["transducer_vpp"] == pytest.approx(0.14 * gain)
+    assert preview["duty"] == pytest.approx(5 * 5e3 / 3.5e6)
+    power_mw = (0.14 * gain / (2 * 2**0.5)) ** 2 / 50 * preview["duty"] * 1e3
+    assert preview["mean_power_mw"] == pytest.approx(power_mw)
+    assert preview["allowed"]
+    waveform["amplitude_vpp"] = 0.2
+    assert not client.post("/api/v1/settings/acoustic/preview", json=waveform).json()["allowed"]
+    assert client.get("/api/v1/settings/acoustic").json()["amplitude_vpp"] == 0.1  # unchanged
+
+
+def test_initialize_records_a_run_that_downloads_and_plays_back(client, tmp_path):
+    control = locked(client)
+    target = {"target_mm": [9.0, 0.0, 0.0], "threshold_mm": 0.1, "timeout_s": 30}
+    assert client.post("/api/v1/initialize", json=target, headers=control).json()["mode"] in (
+        "INITIALIZE",
+        "START",
+    )
+    wait_for(lambda: client.get("/api/v1/state").json()["mode"] == "START")
+    run_id = wait_for(lambda: client.get("/api/v1/state").json()["active_run"])
+    time.sleep(1.5)
+    assert client.post("/api/v1/stop", headers=control).json() == {"mode": "IDLE"}
+    run = wait_for(
+        lambda: (r := client.get(f"/api/v1/runs/{run_id}").json())["status"] != "running" and r
+    )
+    assert run["status"] == "completed"
+    assert run["header"]["outcome"] == "completed"
+    assert {"telemetry.csv", "events.jsonl", "run.json", "video/segment-00000.avi"} <= set(
+        run["files"]
+    )
+    table = client.get(f"/api/v1/runs/{run_id}/files/telemetry.csv").text.splitlines()
+    assert table[0].startswith("frame,time_s,mode")
+    video = client.get(f"/api/v1/runs/{run_id}/files/video/segment-00000.avi")
+    path = tmp_path / "downloaded.avi"
+    path.write_bytes(video.content)
+    capture = cv2.VideoCapture(str(path))
+    frames = 0
+    while capture.read()[0]:
+        frames += 1
+    assert frames >= min(run["frames"], 60) - 1
+    assert client.get(f"/api/v1/runs/{run_id}/files/../../catalog.sqlite").status_code == 404
+    assert (
+        client.get(f"/api/v1/runs/{run_id}/files/%2e%2e/%2e%2e/catalog.sqlite").status_code == 404
+    )
+    assert client.get("/api/v1/runs/nope").status_code == 404
+
+
+def test_a_campaign_over_http_runs_to_completion(client):
+    campaign = {
+        "name": "short",
+        "steps": [
+            {"action": "initialize", "target_mm": [9.0, 0.0, 0.0], "timeout_s": 30},
+            {"action": "hover", "duration_s": 0.5},
+            {"action": "stop"},
+        ],
+    }
+    submitted = client.post("/api/v1/campaigns", json=campaign)
+    assert submitted.status_code == 201
+    campaign_id = submitted.json()["id"]
+    done = wait_for(
+        lambda: (
+            (c := client.get(f"/api/v1/campaigns/{campaign_id}").json())["status"]
+            in ("completed", "failed", "aborted")
+            and c
+        )
+    )
+    assert done["status"] == "completed", done
+    assert [r["outcome"] for r in done["results"]] == ["reached", "done", "done"]
+    assert len(done["runs"]) == 1
+    assert client.get(f"/api/v1/runs/{done['runs'][0]}").json()["campaign_id"] == campaign_id
+    bad = client.post("/api/v1/campaigns", json={"steps": [{"action": "fly"}]})
+    assert bad.status_code == 422
+
+
+def test_control_is_refused_while_a_campaign_runs_and_stop_aborts_it(client):
+    control = locked(client)
+    long = {"steps": [{"action": "hover", "duration_s": 60}]}
+    campaign_id = client.post("/api/v1/campaigns", json=long).json()["id"]
+    wait_for(lambda: client.get("/api/v1/state").json()["active_campaign"] == campaign_id)
+    assert client.post("/api/v1/start", headers=control).status_code == 409
+    assert client.post("/api/v1/stop", headers=control).json() == {"mode": "IDLE"}
+    wait_for(lambda: client.get(f"/api/v1/campaigns/{campaign_id}").json()["status"] == "aborted")
+
+
+def test_websocket_telemetry_and_video(client):
+    with client.websocket_connect("/api/v1/ws/telemetry?every=2") as ws:
+        frames = [m for m in (ws.receive_json() for _ in range(10)) if m["type"] == "telemetry"]
+    assert frames
+    assert all(m["frame"] % 2 == 0 for m in frames)
+    assert {"mode", "estimate", "field", "coil_current_amplitude_a"} <= set(frames[0])
+    with client.websocket_connect("/api/v1/ws/video?overlay_on=true") as ws:
+        data = ws.receive_bytes()
+    picture = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    assert picture.shape == (740, 576, 3)
+
+
+def test_websockets_need_a_token_when_tokens_are_configured(tmp_path):
+    with client_for(tmp_path, server={"tokens": TOKENS}) as client:
+        with pytest.raises(Exception), client.websocket_connect("/api/v1/ws/telemetry") as ws:  # noqa: B017, PT011
+            ws.receive_json()
+        with client.websocket_connect(f"/api/v1/ws/telemetry?token={OBSERVER}") as ws:
+            assert ws.receive_json()["type"] in ("telemetry", "event")
+
+
+def test_openapi_documents_every_route_with_units(client):
+    spec = client.get("/openapi.json").json()
+    assert {"/api/v1/state", "/api/v1/settings/acoustic/preview", "/api/v1/campaigns"} <= set(
+        spec["paths"]
+    )
+    preview = spec["components"]["schemas"]["AcousticPreview"]["properties"]
+    assert "mean_power_mw" in preview

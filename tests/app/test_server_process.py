@@ -1,0 +1,122 @@
+"""`helixlab serve` as a process: killed with -9 mid-run it loses only the last moments; the next
+start marks the run interrupted. SIGTERM closes the run properly."""
+
+import csv
+import json
+import signal
+import socket
+import subprocess
+import time
+
+import cv2
+import httpx
+import pytest
+
+from tests.console import HELIXLAB
+from tests.polling import wait_for
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_server(data_dir, port) -> subprocess.Popen:
+    arguments = ["serve", "--virtual-time", "--data-dir", str(data_dir), "--port", str(port)]
+    server = subprocess.Popen(
+        [str(HELIXLAB), *arguments],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        try:
+            httpx.get(f"http://127.0.0.1:{port}/api/v1/state", timeout=1.0)
+            return server
+        except httpx.TransportError:
+            if server.poll() is not None:
+                raise AssertionError(server.stderr.read().decode()) from None
+            time.sleep(0.2)
+    server.kill()
+    raise AssertionError("the server did not come up")
+
+
+def recording_run(api: httpx.Client) -> str:
+    key = api.post("/lock", json={}).json()["key"]
+    target = {"target_mm": [9.0, 0.0, 0.0], "timeout_s": 30}
+    api.post("/initialize", json=target, headers={"X-Helixlab-Lock": key}).raise_for_status()
+    return wait_for(lambda: api.get("/state").json()["active_run"])
+
+
+@pytest.fixture
+def port():
+    return free_port()
+
+
+def test_kill_9_mid_run_then_restart_marks_it_interrupted_and_keeps_its_files(tmp_path, port):
+    server = start_server(tmp_path, port)
+    try:
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}/api/v1", timeout=10) as api:
+            run_id = recording_run(api)
+            run_dir = tmp_path / "runs" / run_id
+            wait_for(lambda: len(list((run_dir / "video").glob("*.avi"))) >= 3)
+    finally:
+        server.send_signal(signal.SIGKILL)
+        server.wait(timeout=30)
+    server = start_server(tmp_path, port)
+    try:
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}/api/v1", timeout=10) as api:
+            run = api.get(f"/runs/{run_id}").json()
+    finally:
+        server.send_signal(signal.SIGTERM)
+        server.wait(timeout=60)
+    assert run["status"] == "interrupted"
+    assert run["header"]["outcome"] == "interrupted"
+    rows = list(csv.reader((run_dir / "telemetry.csv").open()))
+    complete = [r for r in rows[1:] if len(r) == len(rows[0])]
+    assert len(complete) >= len(rows) - 2  # at most the row being written is cut
+    frames = [int(r[0]) for r in complete]
+    assert frames == list(range(frames[0], frames[0] + len(frames)))  # none missing
+    events = [json.loads(line) for line in (run_dir / "events.jsonl").read_text().splitlines()]
+    assert all("frame" in e for e in events)
+    segments = sorted((run_dir / "video").glob("*.avi"))
+    for segment in segments[:-1]:  # every closed segment plays back whole
+        capture = cv2.VideoCapture(str(segment))
+        count = 0
+        while capture.read()[0]:
+            count += 1
+        assert count == 60
+    assert (len(segments) - 1) * 60 <= len(complete)
+
+
+def test_sigterm_closes_the_run_and_switches_everything_off(tmp_path, port):
+    server = start_server(tmp_path, port)
+    with httpx.Client(base_url=f"http://127.0.0.1:{port}/api/v1", timeout=10) as api:
+        run_id = recording_run(api)
+        time.sleep(1.0)
+    server.send_signal(signal.SIGTERM)
+    # uvicorn shuts down gracefully, then re-raises the signal for the exit status
+    assert server.wait(timeout=60) in (0, -signal.SIGTERM)
+    header = json.loads((tmp_path / "runs" / run_id / "run.json").read_text())
+    assert header["outcome"] == "completed"
+    assert header["frames"] > 0
+    events = (tmp_path / "runs" / run_id / "events.jsonl").read_text().splitlines()
+    assert json.loads(events[-1]) | {"frame": 0, "time_s": 0} == {
+        "frame": 0,
+        "time_s": 0,
+        "kind": "shutdown",
+        "transducer": "off",
+        "coils": "zero",
+    }
+
+
+def test_serving_beyond_loopback_needs_tokens(tmp_path):
+    done = subprocess.run(
+        [str(HELIXLAB), "serve", "--host", "0.0.0.0", "--data-dir", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2
+    assert "without access tokens" in done.stderr
