@@ -13,9 +13,9 @@ $(STAMP): pyproject.toml constraints.txt
 	@$(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt -e '.[dev]'
 	@touch $(STAMP)
 
-# Until the server exists, the main job is a short run of the rig's physics twin.
+# The main job: the server on the simulated rig (http://127.0.0.1:8000, docs at /docs).
 run: setup
-	$(BIN)/helixlab simulate --rotations 20
+	$(BIN)/helixlab serve
 
 test: setup
 	$(BIN)/python -m pytest

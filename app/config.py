@@ -105,7 +105,7 @@ class CameraConfig(Model):
     mm_per_px: Positive = 0.0317
     roi_xy: tuple[int, int, int, int] = (0, 0, 575, 284)  # x, y, width, height (0-based)
     roi_xz: tuple[int, int, int, int] = (0, 475, 575, 264)
-    x_origin_mm: float = 0.0
+    x_origin_mm: float = -0.5  # x at column 0: the view starts below the transducer's tip
     y_sign: Literal[1, -1] = 1
     z_sign: Literal[1, -1] = -1  # the mirror flips the x–z view
     noise_grey: NonNegative = 3.0  # simulation
@@ -210,6 +210,7 @@ class AcousticConfig(Model):
 
 class EngineConfig(Model):
     lost_tracking_grace_s: NonNegative = 0.5
+    acquire_s: NonNegative = 5.0  # entering a steering mode: time to the first fix (hover field on)
     reached_updates: Annotated[int, Field(gt=0)] = 5  # the lab waited 5 iterations
 
 

@@ -137,6 +137,7 @@ class Engine:
         self._initialized_at_s = 0.0
         self._within = 0  # consecutive updates within the threshold
         self._last_seen_s = 0.0
+        self._acquiring = False
         self._field = FieldCommand()
         self._transducer: GeneratorSettings | None = None
         self._steering = self._new_steering()
@@ -213,10 +214,14 @@ class Engine:
         self._watch_transducer()
         position = seen.position_mm
         if position is None:
-            if self.time_s - self._last_seen_s > self._config.engine.lost_tracking_grace_s:
-                self._enter_fault(f"lost tracking for {self.time_s - self._last_seen_s:.3g} s")
+            engine = self._config.engine
+            grace_s = engine.acquire_s if self._acquiring else engine.lost_tracking_grace_s
+            if self.time_s - self._last_seen_s > grace_s:
+                what = "found no swimmer in" if self._acquiring else "lost tracking for"
+                self._enter_fault(f"{what} {self.time_s - self._last_seen_s:.3g} s")
             return None  # the last command holds
         self._last_seen_s = self.time_s
+        self._acquiring = False
         if self._reference is None:  # START without a target: hold where it is
             self._reference = FixedTarget(position)
         target = self._reference.at(self.time_s)
@@ -252,6 +257,12 @@ class Engine:
             self._transition(Mode.START, "target reached", time_to_target_s=elapsed_s)
         elif self.time_s >= self._deadline_s:
             self._transition(Mode.IDLE, "initialize timed out")
+
+    def _hover_field(self) -> FieldCommand:
+        drive = self._config.drive
+        handedness = self._config.swimmer.handedness
+        frequency_hz = rotation_frequency_hz(drive.f_hover_hz, drive.direction, handedness)
+        return FieldCommand(drive.field_mt * MM, frequency_hz)
 
     def _set_field(self, command: FieldCommand) -> None:
         """Written every frame, changed or not: a failed device then reports within a frame."""
@@ -365,8 +376,10 @@ class Engine:
             self._reference = None
             self._safe_outputs()
         elif target in STEERING_MODES and previous not in STEERING_MODES:
-            self._last_seen_s = self.time_s  # the grace period counts from here
+            self._acquiring = True  # until the first fix, the acquisition grace applies
+            self._last_seen_s = self.time_s
             self._steering.reset()
+            self._set_field(self._hover_field())  # aligns the swimmer while it is found
         if previous == Mode.ACOUSTIC and target == Mode.START:
             self.rig.generator.output_off()
             self._transducer = None

@@ -13,18 +13,21 @@ MM_PER_PX = 0.0317
 VIEWS = {"xy": (0, 284), "xz": (475, 264)}  # top row, height: the default layout
 
 
-def pixel(points_m: np.ndarray, view: str) -> np.ndarray:
+def pixel(points_m: np.ndarray, view: str, x_origin_mm: float = 0.0) -> np.ndarray:
     """(column, row) in the whole image of lab points (n, 3)."""
     s = MM_PER_PX * 1e-3
     top, height = VIEWS[view]
     lateral = points_m[:, 1] if view == "xy" else -points_m[:, 2]
-    return np.column_stack([points_m[:, 0] / s, top + (height - 1) / 2 + lateral / s])
+    column = (points_m[:, 0] - x_origin_mm * 1e-3) / s
+    return np.column_stack([column, top + (height - 1) / 2 + lateral / s])
 
 
-def exact_centroid(outline, view: str) -> np.ndarray:
+def exact_centroid(outline, view: str, x_origin_mm: float = 0.0) -> np.ndarray:
     """(column, row) in the whole image of the centroid of the swimmer's projection."""
     s = MM_PER_PX * 1e-3
-    tail = LineString(pixel(outline.centreline_m, view)).buffer(outline.filament_radius_m / s, 64)
+    tail = LineString(pixel(outline.centreline_m, view, x_origin_mm)).buffer(
+        outline.filament_radius_m / s, 64
+    )
     ends = outline.head_ends_m
     axis = (ends[1] - ends[0]) / np.linalg.norm(ends[1] - ends[0])
     u = np.cross(axis, [0.0, 0.0, 1.0] if abs(axis[2]) < 0.9 else [1.0, 0.0, 0.0])
@@ -32,6 +35,7 @@ def exact_centroid(outline, view: str) -> np.ndarray:
     v = np.cross(axis, u)
     a = np.linspace(0, 2 * math.pi, 256, endpoint=False)
     rim = outline.head_radius_m * (np.outer(np.cos(a), u) + np.outer(np.sin(a), v))
-    head = MultiPoint(pixel(np.concatenate([ends[0] + rim, ends[1] + rim]), view)).convex_hull
+    rims = np.concatenate([ends[0] + rim, ends[1] + rim])
+    head = MultiPoint(pixel(rims, view, x_origin_mm)).convex_hull
     c = unary_union([tail, head]).centroid
     return np.array([c.x, c.y])

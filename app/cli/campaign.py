@@ -1,10 +1,10 @@
 """`helixlab campaign run FILE --sim`: run a campaign (JSON or TOML) on the simulated rig and
-print each step's outcome as JSON.
+print each step's outcome as JSON. `helixlab campaign submit FILE --server URL [--wait]`:
+queue it on a running server instead (and follow it).
 
 With --virtual-time the rig runs as fast as the CPU allows and the result depends only on the
 seed; without it, at the camera's frame rate. `--config` takes the rig's parameters (swimmer,
 fluid, channel, presets, limits) from a file; --sim then swaps every instrument for its twin.
-Submitting a campaign to a running server comes with the server.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from typing import Any
 
 from app.campaigns import CampaignRunner, load_campaign
 from app.cli.output import ProgressBar, print_json
+from app.client import Client
 from app.clock import WallClock
 from app.config import RigConfig, load_config
 from app.engine import Engine
@@ -42,6 +43,12 @@ def register(commands: Any) -> None:
         "--json", action="store_true", help="print the results as JSON (the default and only form)"
     )
     run_parser.set_defaults(handler=run)
+    submit = actions.add_parser("submit", help="queue a campaign file on a running server")
+    submit.add_argument("file", type=Path, help="the campaign, .json or .toml")
+    submit.add_argument("--server", required=True, help="the server's URL, http://host:port")
+    submit.add_argument("--token", help="an operator token (if the server has tokens)")
+    submit.add_argument("--wait", action="store_true", help="follow it to the end (progress bar)")
+    submit.set_defaults(handler=submit_campaign)
 
 
 def simulated(config: RigConfig, seed: int | None) -> RigConfig:
@@ -81,3 +88,21 @@ def run(args: argparse.Namespace) -> int:
         }
     )
     return 0 if all(o in ("reached", "done") for o in outcomes) else 1
+
+
+def submit_campaign(args: argparse.Namespace) -> int:
+    campaign = load_campaign(args.file)
+    with Client(args.server, token=args.token) as lab:
+        campaign_id = lab.submit_campaign(campaign)
+        if not args.wait:
+            print_json({"id": campaign_id, "status": "queued"})
+            return 0
+        bar = ProgressBar(len(campaign.expanded()), campaign.name)
+        try:
+            record = lab.wait_for_campaign(
+                campaign_id, progress=lambda r: bar.update(r["step"], r["status"])
+            )
+        finally:
+            bar.close()
+    print_json(record)
+    return 0 if record["status"] == "completed" else 1

@@ -163,3 +163,19 @@ def test_run_in_its_own_thread_obeys_commands_and_leaves_outputs_off(engine):
     assert not thread.is_alive()
     assert engine.rig.coils.waveform.is_zero
     assert not engine.rig.simulated_generator.output.output_on
+
+
+def test_a_swimmer_never_found_faults_after_the_acquisition_time():
+    config = RigConfig.model_validate(
+        {"swimmer": {"start_mm": (30.0, 0.0, 0.0)}, "engine": {"acquire_s": 1.0}}
+    )  # above the view
+    with assemble(config) as rig:
+        engine = Engine(rig)
+        engine.submit(Start())
+        first = engine.step()
+        assert first.mode == Mode.START
+        assert not first.coil_waveform.is_zero  # the hover field, to align it meanwhile
+        snapshots = [engine.step() for _ in range(40)]
+    faulted = next(s for s in snapshots if s.mode == Mode.FAULT)
+    assert "found no swimmer in 1" in faulted.fault
+    assert faulted.time_s - first.time_s == pytest.approx(1.0, abs=0.1)

@@ -12,6 +12,7 @@ import cv2
 import httpx
 import pytest
 
+from app.client import Client, ClientError
 from tests.console import HELIXLAB
 from tests.polling import wait_for
 
@@ -120,3 +121,47 @@ def test_serving_beyond_loopback_needs_tokens(tmp_path):
     )
     assert done.returncode == 2
     assert "without access tokens" in done.stderr
+
+
+def test_campaign_submit_waits_and_its_run_downloads_and_plays_back(tmp_path, port):
+    campaign = tmp_path / "short.toml"
+    campaign.write_text(
+        'name = "short"\n'
+        '[[steps]]\naction = "initialize"\ntarget_mm = [9.0, 0.0, 0.0]\ntimeout_s = 30\n'
+        '[[steps]]\naction = "hover"\nduration_s = 2.5\n'
+    )
+    server = start_server(tmp_path / "data", port)
+    try:
+        url = f"http://127.0.0.1:{port}"
+        done = subprocess.run(
+            [str(HELIXLAB), "campaign", "submit", str(campaign), "--server", url, "--wait"],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert done.returncode == 0, done.stderr
+        record = json.loads(done.stdout)
+        assert record["status"] == "completed"
+        assert [r["outcome"] for r in record["results"]] == ["reached", "done"]
+        (run_id,) = record["runs"]
+        with Client(url) as lab:
+            wait_for(lambda: lab.state()["active_run"] is None)  # the campaign's stop closed it
+            video = lab.download(run_id, "video/segment-00000.avi", tmp_path / "first.avi")
+            with pytest.raises(ClientError) as missing:
+                lab.download(run_id, "../../catalog.sqlite", tmp_path / "no")
+            assert missing.value.status_code == 404
+    finally:
+        server.send_signal(signal.SIGTERM)
+        server.wait(timeout=60)
+    capture = cv2.VideoCapture(str(video))
+    ok, image = capture.read()
+    assert ok
+    assert image.shape[:2] == (740, 576)
+    unreachable = subprocess.run(
+        [str(HELIXLAB), "campaign", "submit", str(campaign), "--server", url],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert unreachable.returncode == 2
+    assert "cannot reach" in unreachable.stderr

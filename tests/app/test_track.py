@@ -8,6 +8,8 @@ import cv2
 import numpy as np
 import pytest
 
+from app.config import RigConfig
+from app.rig import camera_layout
 from simulators.camera import SimulatedCamera
 from simulators.renderer import swimmer_outline
 from simulators.twin.channel import Channel
@@ -27,7 +29,8 @@ def recording(tmp_path_factory):
     config = TwinConfig(swimmer=printed_swimmer(), fluid=fluid("glycerol"), channel=Channel(1.5e-3))
     twin = Twin(config)
     twin.set_coil_currents(rotating_field_currents(config.coils, 5e-3, -5.0))
-    camera = SimulatedCamera(twin, fps=30.0)
+    layout = camera_layout(RigConfig())  # the simulated rig's, which `track` defaults to
+    camera = SimulatedCamera(twin, layout, fps=30.0)
     camera.open()
     path = tmp_path_factory.mktemp("video") / "run.avi"
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"FFV1"), 30.0, (576, 740), False)
@@ -36,10 +39,11 @@ def recording(tmp_path_factory):
         frame = camera.grab()
         writer.write(frame.image)
         outline = swimmer_outline(config.swimmer, twin.state)
-        (col_xy, row_xy), (col_xz, row_xz) = (exact_centroid(outline, v) for v in VIEWS)
+        origin_mm = layout.x_origin_mm
+        (col_xy, row_xy), (col_xz, row_xz) = (exact_centroid(outline, v, origin_mm) for v in VIEWS)
         truth.append(
             (
-                0.5 * (col_xy + col_xz) * MM_PER_PX,
+                origin_mm + 0.5 * (col_xy + col_xz) * MM_PER_PX,
                 (row_xy - (VIEWS["xy"][1] - 1) / 2) * MM_PER_PX,
                 -(row_xz - VIEWS["xz"][0] - (VIEWS["xz"][1] - 1) / 2) * MM_PER_PX,
             )
