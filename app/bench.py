@@ -9,6 +9,7 @@
   implementation, measured in the same run; its answer is compared with ours as a check that
   both computed the same thing.
 - the closed loop (`app.bench_loop`): vision per frame, loop latency and rate.
+- the server (`app.bench_server`): frame rate with 20 WebSocket clients, `GET /state` latency.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from app import bench_loop
+from app import bench_loop, bench_server
 from simulators.twin.acoustics import AcousticField, Burst, attenuation_np_m
 from simulators.twin.chain import acoustic_load, helix_chain
 from simulators.twin.channel import Channel
@@ -136,4 +137,5 @@ def run_all(quick: bool = False) -> dict[str, Any]:
     results.update(bench_loop.vision_speed(20 if quick else 200))
     results.update(bench_loop.loop_latency(1.0 if quick else 10.0))
     results.update(bench_loop.loop_rate(1.0 if quick else 10.0))
+    results.update(bench_server.server_benchmarks(1.0 if quick else 10.0))
     return results
