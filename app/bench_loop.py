@@ -19,8 +19,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.clock import WallClock
+from app.commands import Start
 from app.config import RigConfig, VisionConfig
-from app.engine import Engine, Start
+from app.engine import Engine
 from app.rig import assemble, vision_settings
 from app.vision import find_swimmer
 

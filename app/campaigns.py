@@ -30,9 +30,10 @@ from typing import Annotated, Any, Literal, Protocol
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from app.commands import AcousticOff, AcousticOn, Command, Configure, Initialize, Start, Stop
 from app.config import AcousticConfig, BurstConfig
 from app.control import FixedTarget
-from app.engine import AcousticOff, AcousticOn, Command, Configure, Engine, Initialize, Start, Stop
+from app.engine import Engine
 from app.modes import Mode, TransitionRefusedError
 from app.telemetry import Message, Snapshot
 from drivers.base import InstrumentError

@@ -21,99 +21,33 @@ import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from app.config import AcousticConfig, ControlConfig, DriveConfig, RigConfig, VisionConfig
+from app.commands import (
+    TRANSITION_OF,
+    Command,
+    Configure,
+    Initialize,
+    Note,
+    Reset,
+    generator_settings,
+)
+from app.config import RigConfig
 from app.control import FixedTarget, Reference, SteeringController, rotation_rate_hz, steering_sign
 from app.field import FieldCommand, FieldSynthesis, rotation_frequency_hz
 from app.limits import LimitViolationError
-from app.modes import Mode, Transition, TransitionRefusedError, next_mode
+from app.modes import Mode, TransitionRefusedError, next_mode
 from app.rig import Rig, field_synthesis, vision_settings
 from app.telemetry import Event, Message, Snapshot, Vector
 from app.vision import Estimate, VisionSettings, estimate
-from drivers.base import BurstSettings, GeneratorSettings, InstrumentError
+from drivers.base import GeneratorSettings, InstrumentError
 
 log = logging.getLogger(__name__)
 MM = 1e-3
-
-
-# --- commands ------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Initialize:
-    target: Reference
-    threshold_mm: float | None = None  # default: the control settings' threshold
-    timeout_s: float = 60.0
-
-
-@dataclass(frozen=True)
-class Start:
-    pass
-
-
-@dataclass(frozen=True)
-class AcousticOn:
-    pass
-
-
-@dataclass(frozen=True)
-class AcousticOff:
-    pass
-
-
-@dataclass(frozen=True)
-class Stop:
-    pass
-
-
-@dataclass(frozen=True)
-class Reset:
-    pass
-
-
-@dataclass(frozen=True)
-class Configure:
-    """New settings; each is checked against the limits before it replaces the old."""
-
-    drive: DriveConfig | None = None
-    control: ControlConfig | None = None
-    vision: VisionConfig | None = None
-    acoustic: AcousticConfig | None = None
-
-
-@dataclass(frozen=True)
-class Note:
-    """An event for the record from outside the loop (say, the operator lock taken by force)."""
-
-    kind: str
-    detail: tuple[tuple[str, Any], ...] = ()
-
-
-Command = Initialize | Start | AcousticOn | AcousticOff | Stop | Reset | Configure | Note
-TRANSITION_OF: dict[type, Transition] = {
-    Initialize: Transition.INITIALIZE,
-    Start: Transition.START,
-    AcousticOn: Transition.ACOUSTIC_ON,
-    AcousticOff: Transition.ACOUSTIC_OFF,
-    Stop: Transition.STOP,
-    Reset: Transition.RESET,
-}
 STEERING_MODES = (Mode.INITIALIZE, Mode.START, Mode.ACOUSTIC)
-
-
-def generator_settings(acoustic: AcousticConfig) -> GeneratorSettings:
-    burst = acoustic.burst
-    return GeneratorSettings(
-        frequency_hz=acoustic.frequency_hz,
-        amplitude_vpp=acoustic.amplitude_vpp,
-        burst=None if burst is None else BurstSettings(burst.cycles, burst.rate_hz),
-        output_on=True,
-    )
 
 
 class Engine:

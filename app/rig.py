@@ -190,6 +190,7 @@ def assemble(config: RigConfig, pace: Callable[[float], None] | None = None) -> 
         driver.open()
         opened.callback(driver.close)
         generator = GuardedFunctionGenerator(driver, generator_limits(config))
+        generator.output_off()  # whatever it was left doing, it starts silent
 
         camera = _camera(config, twin, simulated_generator, pace)
         camera.open()

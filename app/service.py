@@ -24,8 +24,9 @@ from typing import Any
 from app.campaigns import Campaign, CampaignControl, CampaignRunner, ThreadedEngine
 from app.catalog import Catalog
 from app.clock import WallClock
+from app.commands import Command, Note, Stop
 from app.config import RigConfig
-from app.engine import Command, Engine, Note, Stop
+from app.engine import Engine
 from app.recording import Recorder, mark_interrupted
 from app.rig import Rig, assemble
 from app.telemetry import Event, Message, Snapshot

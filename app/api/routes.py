@@ -5,10 +5,10 @@ from __future__ import annotations
 import asyncio
 import json
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, HTTPException, Request, Response, status
-from fastapi.responses import FileResponse, JSONResponse
+from fastapi.responses import FileResponse
 from pydantic import BaseModel
 
 from app.api.access import LOCK_COOKIE, Caller, lock_key, role, service_of
@@ -23,12 +23,11 @@ from app.api.schemas import (
     ModeReply,
     RunReply,
     StateReply,
+    StatusReply,
     estimate_json,
 )
 from app.campaigns import Campaign
-from app.config import AcousticConfig, ControlConfig, DriveConfig, VisionConfig
-from app.control import FixedTarget
-from app.engine import (
+from app.commands import (
     AcousticOff,
     AcousticOn,
     Command,
@@ -39,6 +38,8 @@ from app.engine import (
     Stop,
     generator_settings,
 )
+from app.config import AcousticConfig, ControlConfig, DriveConfig, VisionConfig
+from app.control import FixedTarget
 from app.limits import LimitViolationError
 from app.modes import TransitionRefusedError
 from app.service import Service
@@ -256,10 +257,10 @@ async def estop(service: ServiceDep, _: Operator) -> ModeReply:
 
 
 @router.post("/record")
-async def record(service: ServiceDep, _: Controller) -> dict[str, str]:
+async def record(service: ServiceDep, _: Controller) -> StatusReply:
     """Start recording now (otherwise a run starts when INITIALIZE reaches its target)."""
     service.recorder.request_start()
-    return {"status": "recording requested"}
+    return StatusReply(status="recording requested")
 
 
 # --- the lock --------------------------------------------------------------------------------
@@ -282,13 +283,13 @@ async def take_lock(
 @router.delete("/lock")
 async def release_lock(
     request: Request, response: Response, service: ServiceDep, _: Operator
-) -> dict[str, str]:
+) -> StatusReply:
     try:
         service.lock.release(lock_key(request))
     except PermissionError as error:
         raise HTTPException(status.HTTP_423_LOCKED, str(error)) from None
     response.delete_cookie(LOCK_COOKIE)
-    return {"status": "released"}
+    return StatusReply(status="released")
 
 
 # --- runs ------------------------------------------------------------------------------------
@@ -368,18 +369,16 @@ async def campaign(campaign_id: str, service: ServiceDep, _: Observer) -> Campai
 
 @router.post("/campaigns/{campaign_id}/{action}")
 async def campaign_action(
-    campaign_id: str, action: str, service: ServiceDep, _: Operator
-) -> JSONResponse:
+    campaign_id: str, action: Literal["pause", "resume", "abort"], service: ServiceDep, _: Operator
+) -> CampaignSubmitted:
     act = {
         "pause": service.campaigns.pause,
         "resume": service.campaigns.resume,
         "abort": service.campaigns.abort,
-    }.get(action)
-    if act is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no campaign action {action!r}")
+    }[action]
     try:
         act(campaign_id)
     except KeyError:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no campaign {campaign_id}") from None
     record = service.catalog.campaign(campaign_id) or {}
-    return JSONResponse({"id": campaign_id, "status": record.get("status")})
+    return CampaignSubmitted(id=campaign_id, status=str(record.get("status")))

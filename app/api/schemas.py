@@ -6,7 +6,6 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field
 
-from app.campaigns import StepResult
 from app.limits import LimitViolationError
 from app.telemetry import Event, Snapshot
 
@@ -64,6 +63,10 @@ class AcousticPreview(BaseModel):
 
 class CampaignSubmitted(BaseModel):
     id: str
+    status: str
+
+
+class StatusReply(BaseModel):
     status: str
 
 
@@ -163,7 +166,3 @@ def event_json(e: Event) -> dict[str, Any]:
         "kind": e.kind,
         "detail": e.detail,
     }
-
-
-def results_json(results: list[StepResult]) -> list[dict[str, Any]]:
-    return [r.__dict__ for r in results]

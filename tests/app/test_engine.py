@@ -4,18 +4,10 @@ import threading
 
 import pytest
 
+from app.commands import AcousticOff, AcousticOn, Configure, Initialize, Reset, Start, Stop
 from app.config import AcousticConfig, DriveConfig, RigConfig
 from app.control import FixedTarget
-from app.engine import (
-    AcousticOff,
-    AcousticOn,
-    Configure,
-    Engine,
-    Initialize,
-    Reset,
-    Start,
-    Stop,
-)
+from app.engine import Engine
 from app.limits import LimitViolationError
 from app.modes import Mode, TransitionRefusedError
 from app.rig import assemble

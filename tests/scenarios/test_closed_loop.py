@@ -6,9 +6,10 @@ import math
 import numpy as np
 import pytest
 
+from app.commands import AcousticOn, Configure, Initialize, Start
 from app.config import RigConfig
 from app.control import FixedTarget, SineTarget
-from app.engine import AcousticOn, Configure, Engine, Initialize, Start
+from app.engine import Engine
 from app.modes import Mode
 from app.rig import assemble, twin_config
 from app.telemetry import Event

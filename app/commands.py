@@ -1,0 +1,87 @@
+"""The commands the engine takes, each applied at the next frame boundary.
+
+Transitions (`Initialize`, `Start`, `AcousticOn`, `AcousticOff`, `Stop`, `Reset`) go through the
+mode table (`app.modes`); `Configure` replaces settings after the limits have passed them;
+`Note` puts an event from outside the loop into the record.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from app.config import AcousticConfig, ControlConfig, DriveConfig, VisionConfig
+from app.control import Reference
+from app.modes import Transition
+from drivers.base import BurstSettings, GeneratorSettings
+
+
+@dataclass(frozen=True)
+class Initialize:
+    target: Reference
+    threshold_mm: float | None = None  # default: the control settings' threshold
+    timeout_s: float = 60.0
+
+
+@dataclass(frozen=True)
+class Start:
+    pass
+
+
+@dataclass(frozen=True)
+class AcousticOn:
+    pass
+
+
+@dataclass(frozen=True)
+class AcousticOff:
+    pass
+
+
+@dataclass(frozen=True)
+class Stop:
+    pass
+
+
+@dataclass(frozen=True)
+class Reset:
+    pass
+
+
+@dataclass(frozen=True)
+class Configure:
+    """New settings; each is checked against the limits before it replaces the old."""
+
+    drive: DriveConfig | None = None
+    control: ControlConfig | None = None
+    vision: VisionConfig | None = None
+    acoustic: AcousticConfig | None = None
+
+
+@dataclass(frozen=True)
+class Note:
+    """An event for the record from outside the loop (say, the operator lock taken by force)."""
+
+    kind: str
+    detail: tuple[tuple[str, Any], ...] = ()
+
+
+Command = Initialize | Start | AcousticOn | AcousticOff | Stop | Reset | Configure | Note
+TRANSITION_OF: dict[type, Transition] = {
+    Initialize: Transition.INITIALIZE,
+    Start: Transition.START,
+    AcousticOn: Transition.ACOUSTIC_ON,
+    AcousticOff: Transition.ACOUSTIC_OFF,
+    Stop: Transition.STOP,
+    Reset: Transition.RESET,
+}
+
+
+def generator_settings(acoustic: AcousticConfig) -> GeneratorSettings:
+    burst = acoustic.burst
+    return GeneratorSettings(
+        frequency_hz=acoustic.frequency_hz,
+        amplitude_vpp=acoustic.amplitude_vpp,
+        burst=None if burst is None else BurstSettings(burst.cycles, burst.rate_hz),
+        output_on=True,
+    )
