@@ -251,6 +251,8 @@ class Service:
                 mark_interrupted(Path(run["directory"]))
         self.rig: Rig = assemble(config, pace=None if virtual_time else WallClock())
         try:
+            if self.rig.twin is not None:
+                self.rig.twin.warm_up()  # compile (once per machine) before taking requests
             self.engine = Engine(self.rig)
             self.recorder = Recorder(
                 data_root,

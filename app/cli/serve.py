@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from app.cli.output import note
 from app.config import load_config
 
 
@@ -67,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
     from app.service import Service
 
     root = data_root(args.data_dir)
+    note("starting the rig (the first run on a machine compiles the twin, about 20 s)")
     service = Service(config, root, virtual_time=args.virtual_time)
     print(
         f"helixlab: serving on http://{args.host}:{args.port} (docs at /docs); data in {root}",
