@@ -7,10 +7,12 @@ field_mt, direction, f_down_hz, f_hover_hz, f_up_hz), `wait` (duration_s), `stop
 names one step field and its values: the steps run once per value (`repeats` times each), with
 that field replaced in every step that has it. JSON or TOML, the same fields.
 
-The runner steps the engine itself (it owns the instruments for the campaign) and judges each
-step: `reached`, `done`, `timeout`, `refused` (a limit or a transition, with the reason),
-`fault`; after anything but `reached`/`done` the rest is `skipped`. The rig is stopped at the
-end whatever happened.
+The runner follows the engine through a link: `SteppedEngine` steps it from the runner's
+thread (the CLI; virtual time, deterministic), `ThreadedEngine` follows an engine running in
+its own thread (the server). Pause holds at the next step boundary; abort ends the step at the
+next frame. Each step is judged: `reached`, `done`, `timeout`, `refused` (a limit or a
+transition, with the reason), `fault`, `aborted`; after anything but `reached`/`done` the rest
+is `skipped`. The rig is stopped at the end whatever happened.
 """
 
 from __future__ import annotations

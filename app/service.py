@@ -155,7 +155,13 @@ class CampaignQueue:
         return campaign_id
 
     def pause(self, campaign_id: str) -> None:
-        self._for_active_or_queued(campaign_id, "paused")
+        """The running campaign holds at its next step boundary; a queued one waits."""
+        record = self._existing(campaign_id)
+        if campaign_id == self.active_id:
+            self._control.paused.set()
+            self.catalog.update_campaign(campaign_id, status="paused")
+        elif record["status"] == "queued":
+            self.catalog.update_campaign(campaign_id, status="paused")
 
     def resume(self, campaign_id: str) -> None:
         record = self._existing(campaign_id)
@@ -176,14 +182,6 @@ class CampaignQueue:
     def abort_active(self) -> None:
         if self.active_id is not None:
             self._control.aborted.set()
-
-    def _for_active_or_queued(self, campaign_id: str, status: str) -> None:
-        record = self._existing(campaign_id)
-        if campaign_id == self.active_id:
-            self._control.paused.set()
-            self.catalog.update_campaign(campaign_id, status=status)
-        elif record["status"] == "queued":
-            self.catalog.update_campaign(campaign_id, status=status)
 
     def _existing(self, campaign_id: str) -> dict[str, Any]:
         record = self.catalog.campaign(campaign_id)

@@ -199,3 +199,24 @@ def test_openapi_documents_every_route_with_units(client):
     )
     preview = spec["components"]["schemas"]["AcousticPreview"]["properties"]
     assert "mean_power_mw" in preview
+
+
+def test_a_campaign_pauses_at_a_step_boundary_resumes_and_aborts(client):
+    steps = [{"action": "hover", "duration_s": 0.3}] * 40
+    campaign_id = client.post("/api/v1/campaigns", json={"steps": steps}).json()["id"]
+    url = f"/api/v1/campaigns/{campaign_id}"
+    wait_for(lambda: client.get(url).json()["step"] >= 2)
+    assert client.post(f"{url}/pause").json() == {"id": campaign_id, "status": "paused"}
+    time.sleep(1.0)  # the step under way finishes; then it holds
+    held = client.get(url).json()["step"]
+    time.sleep(1.5)
+    assert client.get(url).json()["step"] == held
+    client.post(f"{url}/resume")
+    wait_for(lambda: client.get(url).json()["step"] > held)
+    client.post(f"{url}/abort")
+    record = wait_for(lambda: (c := client.get(url).json())["status"] == "aborted" and c)
+    outcomes = [r["outcome"] for r in record["results"]]
+    assert "aborted" in outcomes
+    assert outcomes[-1] == "skipped"
+    assert client.post(f"{url}/jump").status_code == 422
+    assert client.post("/api/v1/campaigns/c-none/pause").status_code == 404
