@@ -33,15 +33,12 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from app.commands import AcousticOff, AcousticOn, Command, Configure, Initialize, Start, Stop
-from app.config import AcousticConfig, BurstConfig
+from app.config import AcousticConfig, BurstConfig, NonNegative, Positive
 from app.control import FixedTarget
 from app.engine import Engine
 from app.modes import Mode, TransitionRefusedError
 from app.telemetry import Message, Snapshot
 from drivers.base import InstrumentError
-
-Positive = Annotated[float, Field(gt=0)]
-NonNegative = Annotated[float, Field(ge=0)]
 
 
 class Step(BaseModel):

@@ -169,16 +169,8 @@ class Engine:
             )
         else:
             rate_hz = drive.f_hover_hz
-        handedness = self._config.swimmer.handedness
         tilt_y, tilt_z = self._steering.update((error[1], error[2]), rate_hz)
-        self._set_field(
-            FieldCommand(
-                field_t=drive.field_mt * MM,
-                frequency_hz=rotation_frequency_hz(rate_hz, drive.direction, handedness),
-                tilt_y=tilt_y,
-                tilt_z=tilt_z,
-            )
-        )
+        self._set_field(self._drive_field(rate_hz, tilt_y, tilt_z))
         if self.mode == Mode.INITIALIZE:
             self._check_reached(error)
         return error
@@ -192,11 +184,14 @@ class Engine:
         elif self.time_s >= self._deadline_s:
             self._transition(Mode.IDLE, "initialize timed out")
 
-    def _hover_field(self) -> FieldCommand:
+    def _drive_field(
+        self, rate_hz: float, tilt_y: float = 0.0, tilt_z: float = 0.0
+    ) -> FieldCommand:
+        """B0 of the presets, turning at `rate_hz` in the presets' sense, the axis tilted."""
         drive = self._config.drive
         handedness = self._config.swimmer.handedness
-        frequency_hz = rotation_frequency_hz(drive.f_hover_hz, drive.direction, handedness)
-        return FieldCommand(drive.field_mt * MM, frequency_hz)
+        frequency_hz = rotation_frequency_hz(rate_hz, drive.direction, handedness)
+        return FieldCommand(drive.field_mt * MM, frequency_hz, tilt_y, tilt_z)
 
     def _set_field(self, command: FieldCommand) -> None:
         """Written every frame, changed or not: a failed device then reports within a frame."""
@@ -313,7 +308,7 @@ class Engine:
             self._acquiring = True  # until the first fix, the acquisition grace applies
             self._last_seen_s = self.time_s
             self._steering.reset()
-            self._set_field(self._hover_field())  # aligns the swimmer while it is found
+            self._set_field(self._drive_field(self._config.drive.f_hover_hz))  # aligns it
         if previous == Mode.ACOUSTIC and target == Mode.START:
             self.rig.generator.output_off()
             self._transducer = None
