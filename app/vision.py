@@ -106,7 +106,9 @@ def find_swimmer(region: NDArray[np.uint8], settings: VisionConfig) -> Blob | No
     edges = cv2.dilate(edges, LINES_3PX)
     contours, _ = cv2.findContours(edges, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     height, width = region.shape
-    best: tuple[float, NDArray[np.uint8], tuple[int, int, int, int], Blob] | None = None
+    # the best match so far: area mismatch, filled mask, bounding box, area, major, minor axis
+    best: tuple[float, NDArray[np.uint8], tuple[int, int, int, int], float, float, float] | None
+    best = None
     for contour in contours:
         x, y, w, h = cv2.boundingRect(contour)
         if x == 0 or y == 0 or x + w == width or y + h == height:
@@ -123,11 +125,10 @@ def find_swimmer(region: NDArray[np.uint8], settings: VisionConfig) -> Blob | No
             continue
         mismatch = abs(moments["m00"] - settings.ref_area_px)
         if best is None or mismatch < best[0]:
-            blob = Blob(0.0, 0.0, moments["m00"], major, minor)
-            best = (mismatch, mask, (x, y, w, h), blob)
+            best = (mismatch, mask, (x, y, w, h), moments["m00"], major, minor)
     if best is None:
         return None
-    _, mask, (x, y, w, h), blob = best
+    _, mask, (x, y, w, h), area, major, minor = best
     background = float(np.median(region[::BACKGROUND_STRIDE, ::BACKGROUND_STRIDE]))
     darkness = np.clip(background - region[y : y + h, x : x + w].astype(np.float32), 0.0, None)
     weighted = cv2.moments(darkness * mask)
@@ -136,9 +137,9 @@ def find_swimmer(region: NDArray[np.uint8], settings: VisionConfig) -> Blob | No
     return Blob(
         x + weighted["m10"] / weighted["m00"],
         y + weighted["m01"] / weighted["m00"],
-        blob.area_px,
-        blob.major_axis_px,
-        blob.minor_axis_px,
+        area,
+        major,
+        minor,
     )
 
 

@@ -39,3 +39,12 @@ def exact_centroid(outline, view: str, x_origin_mm: float = 0.0) -> np.ndarray:
     head = MultiPoint(pixel(rims, view, x_origin_mm)).convex_hull
     c = unary_union([tail, head]).centroid
     return np.array([c.x, c.y])
+
+
+def exact_position_mm(outline, x_origin_mm: float = 0.0) -> tuple[float, float, float]:
+    """x, y, z of the silhouette centroids in the two views, by the documented formula."""
+    (col_xy, row_xy), (col_xz, row_xz) = (exact_centroid(outline, v, x_origin_mm) for v in VIEWS)
+    x = x_origin_mm + 0.5 * (col_xy + col_xz) * MM_PER_PX
+    y = (row_xy - VIEWS["xy"][0] - (VIEWS["xy"][1] - 1) / 2) * MM_PER_PX
+    z = -(row_xz - VIEWS["xz"][0] - (VIEWS["xz"][1] - 1) / 2) * MM_PER_PX
+    return x, y, z

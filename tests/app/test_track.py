@@ -18,7 +18,7 @@ from simulators.twin.materials import fluid
 from simulators.twin.presets import printed_swimmer
 from simulators.twin.twin import Twin, TwinConfig
 from tests.console import helixlab
-from tests.silhouette import MM_PER_PX, VIEWS, exact_centroid
+from tests.silhouette import exact_position_mm
 
 FRAMES, BLANK = 12, 3
 
@@ -39,15 +39,7 @@ def recording(tmp_path_factory):
         frame = camera.grab()
         writer.write(frame.image)
         outline = swimmer_outline(config.swimmer, twin.state)
-        origin_mm = layout.x_origin_mm
-        (col_xy, row_xy), (col_xz, row_xz) = (exact_centroid(outline, v, origin_mm) for v in VIEWS)
-        truth.append(
-            (
-                origin_mm + 0.5 * (col_xy + col_xz) * MM_PER_PX,
-                (row_xy - (VIEWS["xy"][1] - 1) / 2) * MM_PER_PX,
-                -(row_xz - VIEWS["xz"][0] - (VIEWS["xz"][1] - 1) / 2) * MM_PER_PX,
-            )
-        )
+        truth.append(exact_position_mm(outline, layout.x_origin_mm))
     for _ in range(BLANK):
         writer.write(np.full((740, 576), 235, np.uint8))
     writer.release()

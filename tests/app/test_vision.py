@@ -16,21 +16,12 @@ from simulators.twin.channel import Channel
 from simulators.twin.materials import fluid
 from simulators.twin.presets import printed_swimmer
 from simulators.twin.twin import Twin, TwinConfig, axis_angle_quaternion
-from tests.silhouette import MM_PER_PX, VIEWS, exact_centroid
+from tests.silhouette import exact_position_mm
 
 SETTINGS = VisionSettings(xy=Region(0, 0, 575, 284), xz=Region(0, 475, 575, 264))
 HARSH = RenderStyle(
     noise_sigma=6.0, blur_sigma_px=1.5, shadow_offset_px=(4.0, 6.0), shadow_depth=40.0
 )
-
-
-def exact_position_mm(outline) -> tuple[float, float, float]:
-    """x, y, z of the silhouette centroids, by the documented coordinate formula."""
-    (col_xy, row_xy), (col_xz, row_xz) = (exact_centroid(outline, v) for v in ("xy", "xz"))
-    x = 0.5 * (col_xy + col_xz) * MM_PER_PX
-    y = (row_xy - VIEWS["xy"][0] - (VIEWS["xy"][1] - 1) / 2) * MM_PER_PX
-    z = -(row_xz - VIEWS["xz"][0] - (VIEWS["xz"][1] - 1) / 2) * MM_PER_PX
-    return x, y, z
 
 
 def snapshot(position_m, axis, roll_rad, style, seed):
