@@ -18,16 +18,16 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from app.clock import WallClock
-from app.commands import Start
 from app.config import RigConfig, VisionConfig
-from app.engine import Engine
+from app.loop.clock import WallClock
+from app.loop.commands import Start
+from app.loop.engine import Engine
+from app.loop.vision import find_swimmer
 from app.rig import assemble, vision_settings
-from app.vision import find_swimmer
 
 
 def _skimage_find(region: NDArray[np.uint8], settings: VisionConfig) -> tuple[float, float] | None:
-    """The vision pipeline of `app.vision` step by step in scikit-image, for comparison."""
+    """The vision pipeline of `app.loop.vision` step by step in scikit-image, for comparison."""
     from scipy import ndimage
     from skimage import feature, measure, morphology, segmentation
 

@@ -17,9 +17,9 @@ import numpy as np
 import uvicorn
 from websockets.asyncio.client import connect
 
-from app.api.app import create_app
 from app.config import RigConfig
-from app.service import Service
+from app.server.api.app import create_app
+from app.server.service import Service
 
 CLIENTS = 20
 

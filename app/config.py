@@ -154,7 +154,7 @@ class DriveConfig(Model):
 
 
 class ControlConfig(Model):
-    """The control law (`app.control`); the lab used P with K_p = 1 and a ±0.1 mm threshold."""
+    """The control law (`app.loop.control`); the lab used P with K_p = 1 and a ±0.1 mm threshold."""
 
     type: Literal["P", "PI", "PD", "PID"] = "P"
     kp_per_mm: NonNegative = 1.0
@@ -174,7 +174,7 @@ class ControlConfig(Model):
 
 
 class VisionConfig(Model):
-    """The position-estimation pipeline (`app.vision`); the regions are the camera's."""
+    """The position-estimation pipeline (`app.loop.vision`); the regions are the camera's."""
 
     smoothing_px: NonNegative = 0.0  # Gaussian σ before Canny; 0: Canny's Sobel alone (fast)
     canny_low: NonNegative = 40.0

@@ -17,9 +17,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from app.config import RigConfig
-from app.field import AxisTrim, FieldSynthesis
 from app.limits import CoilLimits, GeneratorLimits, GuardedCoilOutput, GuardedFunctionGenerator
-from app.vision import VisionSettings
+from app.loop.field import AxisTrim, FieldSynthesis
+from app.loop.vision import VisionSettings
 from drivers.agilent33220a import Agilent33220A
 from drivers.base import Camera, CoilOutput, Region
 from simulators.agilent33220a import Agilent33220A as SimulatedGenerator

@@ -14,13 +14,13 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-from app.campaigns import CampaignRunner, load_campaign
 from app.cli.output import ProgressBar, print_json
-from app.client import Client
-from app.clock import WallClock
 from app.config import RigConfig, load_config
-from app.engine import Engine
+from app.loop.clock import WallClock
+from app.loop.engine import Engine
 from app.rig import assemble
+from app.server.campaigns import CampaignRunner, load_campaign
+from app.server.client import Client
 
 
 def register(commands: Any) -> None:

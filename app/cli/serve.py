@@ -64,8 +64,8 @@ def run(args: argparse.Namespace) -> int:
         )
     import uvicorn  # the server's own dependencies, loaded only to serve
 
-    from app.api.app import create_app
-    from app.service import Service
+    from app.server.api.app import create_app
+    from app.server.service import Service
 
     root = data_root(args.data_dir)
     note("starting the rig (the first run on a machine compiles the twin, about 20 s)")

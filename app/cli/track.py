@@ -18,8 +18,8 @@ import numpy as np
 
 from app.cli.output import ProgressBar, print_json
 from app.config import VisionConfig, load_config
+from app.loop.vision import estimate
 from app.rig import vision_settings
-from app.vision import estimate
 from drivers.base import Frame, Region
 
 

@@ -6,13 +6,13 @@ import math
 import numpy as np
 import pytest
 
-from app.commands import AcousticOn, Configure, Initialize, Start
 from app.config import RigConfig
-from app.control import FixedTarget, SineTarget
-from app.engine import Engine
-from app.modes import Mode
+from app.loop.commands import AcousticOn, Configure, Initialize, Start
+from app.loop.control import FixedTarget, SineTarget
+from app.loop.engine import Engine
+from app.loop.modes import Mode
+from app.loop.telemetry import Event
 from app.rig import assemble, twin_config
-from app.telemetry import Event
 from simulators.coil_output import CoilFault
 from simulators.twin.acoustics import AcousticField
 from simulators.twin.coils import rotating_field_currents

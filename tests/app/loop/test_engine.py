@@ -4,14 +4,14 @@ import threading
 
 import pytest
 
-from app.commands import AcousticOff, AcousticOn, Configure, Initialize, Reset, Start, Stop
 from app.config import AcousticConfig, DriveConfig, RigConfig
-from app.control import FixedTarget
-from app.engine import Engine
 from app.limits import LimitViolationError
-from app.modes import Mode, TransitionRefusedError
+from app.loop.commands import AcousticOff, AcousticOn, Configure, Initialize, Reset, Start, Stop
+from app.loop.control import FixedTarget
+from app.loop.engine import Engine
+from app.loop.modes import Mode, TransitionRefusedError
+from app.loop.telemetry import Event
 from app.rig import assemble
-from app.telemetry import Event
 
 
 @pytest.fixture

@@ -12,7 +12,7 @@ import cv2
 import httpx
 import pytest
 
-from app.client import Client, ClientError
+from app.server.client import Client, ClientError
 from tests.console import HELIXLAB
 from tests.polling import wait_for
 

@@ -30,7 +30,7 @@ import numpy as np
 from scipy.signal import savgol_coeffs
 
 from app.config import ControlConfig
-from app.field import Direction
+from app.loop.field import Direction
 
 DERIVATIVE_SAMPLES = 10
 DERIVATIVE_ORDER = 2

@@ -26,7 +26,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from app.commands import (
+from app.config import RigConfig
+from app.limits import LimitViolationError
+from app.loop.commands import (
     TRANSITION_OF,
     Command,
     Configure,
@@ -35,14 +37,18 @@ from app.commands import (
     Reset,
     generator_settings,
 )
-from app.config import RigConfig
-from app.control import FixedTarget, Reference, SteeringController, rotation_rate_hz, steering_sign
-from app.field import FieldCommand, FieldSynthesis, rotation_frequency_hz
-from app.limits import LimitViolationError
-from app.modes import Mode, TransitionRefusedError, next_mode
+from app.loop.control import (
+    FixedTarget,
+    Reference,
+    SteeringController,
+    rotation_rate_hz,
+    steering_sign,
+)
+from app.loop.field import FieldCommand, FieldSynthesis, rotation_frequency_hz
+from app.loop.modes import Mode, TransitionRefusedError, next_mode
+from app.loop.telemetry import Event, Message, Snapshot, Vector
+from app.loop.vision import Estimate, VisionSettings, estimate
 from app.rig import Rig, field_synthesis, vision_settings
-from app.telemetry import Event, Message, Snapshot, Vector
-from app.vision import Estimate, VisionSettings, estimate
 from drivers.base import GeneratorSettings, InstrumentError
 
 log = logging.getLogger(__name__)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from app.config import VisionConfig
-from app.vision import VisionSettings, estimate, find_swimmer
+from app.loop.vision import VisionSettings, estimate, find_swimmer
 from drivers.base import Frame, Region
 from simulators.camera import SimulatedCamera
 from simulators.renderer import RenderStyle, swimmer_outline

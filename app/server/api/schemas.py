@@ -7,7 +7,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, Field
 
 from app.limits import LimitViolationError
-from app.telemetry import Event, Snapshot
+from app.loop.telemetry import Event, Snapshot
 
 
 class ModeReply(BaseModel):

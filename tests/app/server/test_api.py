@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from app.api.app import create_app
 from app.config import RigConfig
-from app.service import Service
+from app.server.api.app import create_app
+from app.server.service import Service
 from tests.polling import wait_for
 
 OBSERVER = "observer-token-0123456789"

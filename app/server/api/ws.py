@@ -13,11 +13,11 @@ import numpy as np
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect, status
 from numpy.typing import NDArray
 
-from app.api.access import service_of, websocket_caller
-from app.api.schemas import event_json, telemetry_json
-from app.service import Subscriber
-from app.telemetry import Snapshot
-from app.vision import VisionSettings
+from app.loop.telemetry import Snapshot
+from app.loop.vision import VisionSettings
+from app.server.api.access import service_of, websocket_caller
+from app.server.api.schemas import event_json, telemetry_json
+from app.server.service import Subscriber
 
 router = APIRouter(prefix="/api/v1/ws")
 JPEG_QUALITY = 85

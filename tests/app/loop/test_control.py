@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from app.config import ControlConfig, RigConfig
-from app.control import SineTarget, SteeringController, rotation_rate_hz, steering_sign
-from app.field import FieldCommand, rotation_frequency_hz
+from app.loop.control import SineTarget, SteeringController, rotation_rate_hz, steering_sign
+from app.loop.field import FieldCommand, rotation_frequency_hz
 from app.rig import field_synthesis, twin_config
 from simulators.coil_output import AmplifierModel, SimulatedCoilOutput
 from simulators.twin.twin import Twin

@@ -13,9 +13,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from app.field import FieldCommand
-from app.modes import Mode
-from app.vision import Estimate
+from app.loop.field import FieldCommand
+from app.loop.modes import Mode
+from app.loop.vision import Estimate
 from drivers.base import CoilWaveform, GeneratorSettings
 
 Vector = tuple[float, float, float]

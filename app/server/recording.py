@@ -31,9 +31,9 @@ from typing import IO, Any
 import cv2
 import numpy as np
 
-from app.catalog import Catalog, now_iso
-from app.modes import Mode
-from app.telemetry import Event, Message, Snapshot
+from app.loop.modes import Mode
+from app.loop.telemetry import Event, Message, Snapshot
+from app.server.catalog import Catalog, now_iso
 
 log = logging.getLogger(__name__)
 TELEMETRY_COLUMNS = [

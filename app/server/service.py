@@ -21,15 +21,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from app.campaigns import Campaign, CampaignControl, CampaignRunner, ThreadedEngine
-from app.catalog import Catalog
-from app.clock import WallClock
-from app.commands import Command, Note, Stop
 from app.config import RigConfig
-from app.engine import Engine
-from app.recording import Recorder, mark_interrupted
+from app.loop.clock import WallClock
+from app.loop.commands import Command, Note, Stop
+from app.loop.engine import Engine
+from app.loop.telemetry import Event, Message, Snapshot
 from app.rig import Rig, assemble
-from app.telemetry import Event, Message, Snapshot
+from app.server.campaigns import Campaign, CampaignControl, CampaignRunner, ThreadedEngine
+from app.server.catalog import Catalog
+from app.server.recording import Recorder, mark_interrupted
 
 log = logging.getLogger(__name__)
 

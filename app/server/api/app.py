@@ -9,9 +9,9 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 
-from app.api import routes, ws
-from app.api.access import Access
-from app.service import Service
+from app.server.api import routes, ws
+from app.server.api.access import Access
+from app.server.service import Service
 
 
 def create_app(service: Service, *, close_on_shutdown: bool = True) -> FastAPI:

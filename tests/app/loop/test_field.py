@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from app.field import AxisTrim, FieldCommand, FieldSynthesis, rotation_frequency_hz
+from app.loop.field import AxisTrim, FieldCommand, FieldSynthesis, rotation_frequency_hz
 from drivers.base import PhaseContinuousSines
 from simulators.twin.coils import CoilCurrents
 from simulators.twin.materials import fluid

@@ -16,9 +16,9 @@ from dataclasses import dataclass
 
 from fastapi import HTTPException, Request, WebSocket, status
 
-from app.api.schemas import Role
 from app.config import TokenConfig
-from app.service import Service
+from app.server.api.schemas import Role
+from app.server.service import Service
 
 TOKEN_COOKIE = "helixlab_token"
 LOCK_COOKIE = "helixlab_lock"

@@ -4,11 +4,11 @@ import json
 
 import pytest
 
-from app.campaigns import Campaign, CampaignRunner, load_campaign
 from app.config import RigConfig
-from app.engine import Engine
-from app.modes import Mode
+from app.loop.engine import Engine
+from app.loop.modes import Mode
 from app.rig import assemble
+from app.server.campaigns import Campaign, CampaignRunner, load_campaign
 from tests.console import helixlab
 
 HOVER_THEN_PUSH = [

@@ -11,8 +11,23 @@ from fastapi import APIRouter, Depends, HTTPException, Request, Response, status
 from fastapi.responses import FileResponse
 from pydantic import BaseModel
 
-from app.api.access import LOCK_COOKIE, Caller, lock_key, role, service_of
-from app.api.schemas import (
+from app.config import AcousticConfig, ControlConfig, DriveConfig, VisionConfig
+from app.limits import LimitViolationError
+from app.loop.commands import (
+    AcousticOff,
+    AcousticOn,
+    Command,
+    Configure,
+    Initialize,
+    Reset,
+    Start,
+    Stop,
+    generator_settings,
+)
+from app.loop.control import FixedTarget
+from app.loop.modes import TransitionRefusedError
+from app.server.api.access import LOCK_COOKIE, Caller, lock_key, role, service_of
+from app.server.api.schemas import (
     AcousticPreview,
     CampaignReply,
     CampaignSubmitted,
@@ -26,23 +41,8 @@ from app.api.schemas import (
     StatusReply,
     estimate_json,
 )
-from app.campaigns import Campaign
-from app.commands import (
-    AcousticOff,
-    AcousticOn,
-    Command,
-    Configure,
-    Initialize,
-    Reset,
-    Start,
-    Stop,
-    generator_settings,
-)
-from app.config import AcousticConfig, ControlConfig, DriveConfig, VisionConfig
-from app.control import FixedTarget
-from app.limits import LimitViolationError
-from app.modes import TransitionRefusedError
-from app.service import Service
+from app.server.campaigns import Campaign
+from app.server.service import Service
 from drivers.base import InstrumentError
 
 COMMAND_TIMEOUT_S = 10.0

@@ -32,12 +32,12 @@ from typing import Annotated, Any, Literal, Protocol
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from app.commands import AcousticOff, AcousticOn, Command, Configure, Initialize, Start, Stop
 from app.config import AcousticConfig, BurstConfig, NonNegative, Positive
-from app.control import FixedTarget
-from app.engine import Engine
-from app.modes import Mode, TransitionRefusedError
-from app.telemetry import Message, Snapshot
+from app.loop.commands import AcousticOff, AcousticOn, Command, Configure, Initialize, Start, Stop
+from app.loop.control import FixedTarget
+from app.loop.engine import Engine
+from app.loop.modes import Mode, TransitionRefusedError
+from app.loop.telemetry import Message, Snapshot
 from drivers.base import InstrumentError
 
 

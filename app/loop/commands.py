@@ -1,7 +1,7 @@
 """The commands the engine takes, each applied at the next frame boundary.
 
 Transitions (`Initialize`, `Start`, `AcousticOn`, `AcousticOff`, `Stop`, `Reset`) go through the
-mode table (`app.modes`); `Configure` replaces settings after the limits have passed them;
+mode table (`app.loop.modes`); `Configure` replaces settings after the limits have passed them;
 `Note` puts an event from outside the loop into the record.
 """
 
@@ -11,8 +11,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from app.config import AcousticConfig, ControlConfig, DriveConfig, VisionConfig
-from app.control import Reference
-from app.modes import Transition
+from app.loop.control import Reference
+from app.loop.modes import Transition
 from drivers.base import BurstSettings, GeneratorSettings
 
 
