@@ -1,8 +1,9 @@
 """The commands the engine takes, each applied at the next frame boundary.
 
 Transitions (`Initialize`, `Start`, `AcousticOn`, `AcousticOff`, `Stop`, `Reset`) go through the
-mode table (`app.loop.modes`); `Configure` replaces settings after the limits have passed them;
-`Note` puts an event from outside the loop into the record.
+mode table (`app.loop.modes`); `EmergencyStop` latches a FAULT from any mode, as any fault does;
+`Configure` replaces settings after the limits have passed them; `Note` puts an event from
+outside the loop into the record.
 """
 
 from __future__ import annotations
@@ -49,6 +50,13 @@ class Reset:
 
 
 @dataclass(frozen=True)
+class EmergencyStop:
+    """Outputs off now and FAULT latched, whatever the mode; only a reset leaves it."""
+
+    by: str = "an operator"
+
+
+@dataclass(frozen=True)
 class Configure:
     """New settings; each is checked against the limits before it replaces the old."""
 
@@ -66,7 +74,9 @@ class Note:
     detail: tuple[tuple[str, Any], ...] = ()
 
 
-Command = Initialize | Start | AcousticOn | AcousticOff | Stop | Reset | Configure | Note
+Command = (
+    Initialize | Start | AcousticOn | AcousticOff | Stop | Reset | EmergencyStop | Configure | Note
+)
 TRANSITION_OF: dict[type, Transition] = {
     Initialize: Transition.INITIALIZE,
     Start: Transition.START,

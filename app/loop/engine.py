@@ -32,6 +32,7 @@ from app.loop.commands import (
     TRANSITION_OF,
     Command,
     Configure,
+    EmergencyStop,
     Initialize,
     Note,
     Reset,
@@ -239,6 +240,10 @@ class Engine:
         if isinstance(command, Configure):
             self._configure(command)
             return self.mode
+        if isinstance(command, EmergencyStop):
+            self._safe_outputs()  # again if already in FAULT: the button must always work
+            self._enter_fault(f"emergency stop by {command.by}")
+            return self.mode
         target = next_mode(self.mode, TRANSITION_OF[type(command)])
         if isinstance(command, Initialize):
             self._check_target(command.target.at(self.time_s))
@@ -376,15 +381,16 @@ class Engine:
             px, py, pz = (float(v) / MM for v in state.position_m)
             ax, ay, az = (float(v) for v in state.axis)
             truth_position, truth_axis = (px, py, pz), (ax, ay, az)
-        target = None
+        target = threshold = None
         if self._reference is not None and self.mode in STEERING_MODES:
-            target = self._reference.at(self.time_s)
+            target, threshold = self._reference.at(self.time_s), self._threshold_mm
         snapshot = Snapshot(
             frame=self.frame,
             time_s=self.time_s,
             mode=self.mode,
             estimate=seen,
             target_mm=target,
+            threshold_mm=threshold,
             error_mm=error_mm,
             field_command=self._field,
             coil_waveform=waveform,

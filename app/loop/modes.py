@@ -54,6 +54,11 @@ class TransitionRefusedError(RuntimeError):
         self.transition = transition
 
 
+def allowed(mode: Mode) -> list[Transition]:
+    """The transitions the table allows from `mode`, for a panel to offer (and no others)."""
+    return [transition for (start, transition) in TRANSITIONS if start == mode]
+
+
 def next_mode(mode: Mode, transition: Transition) -> Mode:
     try:
         return TRANSITIONS[(mode, transition)]

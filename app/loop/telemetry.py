@@ -36,6 +36,7 @@ class Snapshot:
     mode: Mode
     estimate: Estimate | None  # None when no frame came
     target_mm: Vector | None
+    threshold_mm: float | None  # with the target: "reached" means every axis within it
     error_mm: Vector | None  # estimate − target
     field_command: FieldCommand
     coil_waveform: CoilWaveform

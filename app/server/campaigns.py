@@ -141,11 +141,17 @@ def load_campaign(path: Path) -> Campaign:
         text = path.read_text()
     except OSError as error:
         raise ValueError(f"cannot read the campaign {path}: {error.strerror}") from None
+    return parse_campaign(text, "toml" if path.suffix.lower() == ".toml" else "json", str(path))
+
+
+def parse_campaign(
+    text: str, kind: Literal["toml", "json"], source: str = "the campaign"
+) -> Campaign:
+    """A campaign from a file's text; a ValueError naming `source` and every problem otherwise."""
     try:
-        data = tomllib.loads(text) if path.suffix.lower() == ".toml" else json.loads(text)
+        data = tomllib.loads(text) if kind == "toml" else json.loads(text)
     except (tomllib.TOMLDecodeError, json.JSONDecodeError) as error:
-        kind = path.suffix.lstrip(".").upper() or "JSON"
-        raise ValueError(f"{path} is not valid {kind}: {error}") from None
+        raise ValueError(f"{source} is not valid {kind.upper()}: {error}") from None
     try:
         return Campaign.model_validate(data)
     except ValidationError as error:
@@ -153,7 +159,7 @@ def load_campaign(path: Path) -> Campaign:
             f"{'.'.join(str(p) for p in e['loc']) or 'campaign'}: {e['msg']}"
             for e in error.errors()
         )
-        raise ValueError(f"{path}: {problems}") from None
+        raise ValueError(f"{source}: {problems}") from None
 
 
 # --- running ---------------------------------------------------------------------------------

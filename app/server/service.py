@@ -23,7 +23,7 @@ from typing import Any
 
 from app.config import RigConfig
 from app.loop.clock import WallClock
-from app.loop.commands import Command, Note, Stop
+from app.loop.commands import Command, EmergencyStop, Note
 from app.loop.engine import Engine
 from app.loop.telemetry import Event, Message, Snapshot
 from app.rig import Rig, assemble
@@ -141,6 +141,8 @@ class CampaignQueue:
         self.engine = engine
         self.recorder = recorder
         self.active_id: str | None = None
+        self.active_action: str | None = None  # the running campaign's step, in words
+        self.active_since_s: float | None = None  # Unix time it started
         self._control = CampaignControl()
         self._wake = threading.Event()
         self._stop = threading.Event()
@@ -209,11 +211,13 @@ class CampaignQueue:
         campaign = Campaign.model_validate(record["spec"])
         self._control = CampaignControl()
         self.active_id = campaign_id
+        self.active_since_s = time.time()
         self.recorder.campaign_id = campaign_id
         self.catalog.update_campaign(campaign_id, status="running", step=0)
         link = ThreadedEngine(self.engine)
 
         def progress(index: int, total: int, action: str) -> None:
+            self.active_action = action
             self.catalog.update_campaign(campaign_id, step=index)
 
         status = "failed"
@@ -230,7 +234,7 @@ class CampaignQueue:
         finally:
             link.close()
             self.recorder.campaign_id = None
-            self.active_id = None
+            self.active_id = self.active_action = self.active_since_s = None
             steps = len(campaign.expanded())
             self.catalog.update_campaign(campaign_id, status=status, step=steps, results=results)
 
@@ -276,9 +280,10 @@ class Service:
     def note(self, kind: str, **detail: Any) -> None:
         self.engine.submit(Note(kind, tuple(detail.items())))
 
-    def emergency_stop(self) -> Future[Any]:
+    def emergency_stop(self, by: str) -> Future[Any]:
+        """The running campaign aborted, outputs off, FAULT latched with who pressed it."""
         self.campaigns.abort_active()
-        return self.engine.submit(Stop())
+        return self.engine.submit(EmergencyStop(by))
 
     def close(self) -> None:
         """Campaigns stopped, the engine stopped with outputs off, the run closed."""

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import asyncio
 import json
+import time
+from dataclasses import asdict
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -25,23 +27,28 @@ from app.loop.commands import (
     generator_settings,
 )
 from app.loop.control import FixedTarget
-from app.loop.modes import TransitionRefusedError
+from app.loop.modes import TransitionRefusedError, allowed
 from app.server.api.access import LOCK_COOKIE, Caller, lock_key, role, service_of
 from app.server.api.schemas import (
     AcousticPreview,
+    CallerReply,
     CampaignReply,
     CampaignSubmitted,
+    CampaignText,
     InitializeRequest,
     LimitRefusal,
     LockReply,
     LockRequest,
+    LockState,
     ModeReply,
+    RegionReply,
     RunReply,
     StateReply,
     StatusReply,
+    ViewReply,
     estimate_json,
 )
-from app.server.campaigns import Campaign
+from app.server.campaigns import Campaign, parse_campaign
 from app.server.service import Service
 from drivers.base import InstrumentError
 
@@ -105,15 +112,29 @@ async def _transition(service: Service, command: Command) -> ModeReply:
 # --- state -----------------------------------------------------------------------------------
 
 
+def _view(service: Service) -> ViewReply:
+    vision = service.engine.vision
+    return ViewReply(
+        xy=RegionReply(**asdict(vision.xy)),
+        xz=RegionReply(**asdict(vision.xz)),
+        mm_per_px=vision.mm_per_px,
+        x_origin_mm=vision.x_origin_mm,
+        y_sign=vision.y_sign,
+        z_sign=vision.z_sign,
+    )
+
+
 @router.get("/state")
-async def state(service: ServiceDep, _: Observer) -> StateReply:
+async def state(request: Request, service: ServiceDep, caller: Observer) -> StateReply:
     engine, rig, config = service.engine, service.rig, service.engine.config
     last = engine.last
     coils, generator = rig.coils.limits, rig.generator.limits
     held = service.lock.held
     recorder = service.recorder
+    mode = engine.mode
     return StateReply(
-        mode=engine.mode.value,
+        mode=mode.value,
+        allowed=[t.value for t in allowed(mode)],
         frame=engine.frame,
         time_s=engine.time_s,
         fault=engine.fault,
@@ -139,7 +160,15 @@ async def state(service: ServiceDep, _: Observer) -> StateReply:
             "transducer_power_max_mw": generator.power_max_w * 1e3,
             "transducer_band_hz": generator.transducer_band_hz,
         },
-        lock=None if held is None else {"holder": held.holder, "since_s": held.since_s},
+        view=_view(service),
+        lock=None
+        if held is None
+        else LockState(
+            holder=held.holder,
+            since_s=held.since_s,
+            yours=service.lock.holds(lock_key(request)),
+        ),
+        caller=CallerReply(role=caller.role, name=caller.name),
         active_run=None if recorder.active is None else recorder.active.id,
         active_campaign=service.campaigns.active_id,
     )
@@ -250,9 +279,10 @@ async def stop(service: ServiceDep, _: Controller) -> ModeReply:
 
 
 @router.post("/estop")
-async def estop(service: ServiceDep, _: Operator) -> ModeReply:
-    """Emergency stop: any operator, lock or not; aborts the campaign, outputs off."""
-    future = service.emergency_stop()
+async def estop(service: ServiceDep, caller: Operator) -> ModeReply:
+    """Emergency stop: any operator, lock or not; aborts the campaign, outputs off, and latches
+    FAULT (its cause names the caller) until a reset."""
+    future = service.emergency_stop(caller.name)
     return ModeReply(mode=str(await asyncio.wait_for(asyncio.wrap_future(future), 10.0)))
 
 
@@ -334,7 +364,12 @@ async def run_file(run_id: str, name: str, service: ServiceDep, _: Observer) -> 
 
 
 def _campaign_reply(service: Service, record: dict[str, Any]) -> CampaignReply:
+    queue = service.campaigns
+    active = record["id"] == queue.active_id
+    since_s = queue.active_since_s
     return CampaignReply(
+        action=queue.active_action if active else None,
+        elapsed_s=time.time() - since_s if active and since_s is not None else None,
         id=record["id"],
         name=record["name"],
         status=record["status"],
@@ -351,6 +386,18 @@ async def submit_campaign(
     campaign: Campaign, service: ServiceDep, _: Operator
 ) -> CampaignSubmitted:
     """Queue a campaign (the campaign file's format); it runs when those before it are done."""
+    return CampaignSubmitted(id=service.campaigns.submit(campaign), status="queued")
+
+
+@router.post("/campaigns/text", status_code=status.HTTP_201_CREATED, responses={422: {}})
+async def submit_campaign_text(
+    body: CampaignText, service: ServiceDep, _: Operator
+) -> CampaignSubmitted:
+    """Queue a campaign from a file's text (TOML or JSON), as the panel uploads it."""
+    try:
+        campaign = parse_campaign(body.text, body.format)
+    except ValueError as error:
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(error)) from None
     return CampaignSubmitted(id=service.campaigns.submit(campaign), status="queued")
 
 

@@ -7,6 +7,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, Field
 
 from app.limits import LimitViolationError
+from app.loop.modes import allowed
 from app.loop.telemetry import Event, Snapshot
 
 
@@ -61,6 +62,13 @@ class AcousticPreview(BaseModel):
     refusal: str | None
 
 
+class CampaignText(BaseModel):
+    """A campaign file's text, as uploaded or pasted."""
+
+    text: str
+    format: Literal["toml", "json"] = "toml"
+
+
 class CampaignSubmitted(BaseModel):
     id: str
     status: str
@@ -77,6 +85,8 @@ class CampaignReply(BaseModel):
     submitted_at: str
     step: int
     steps: int
+    action: str | None = None  # the running campaign's current step
+    elapsed_s: float | None = None  # since the running campaign started
     runs: list[str]
     results: list[dict[str, Any]]
 
@@ -93,8 +103,42 @@ class RunReply(BaseModel):
     header: dict[str, Any] | None = None
 
 
+class RegionReply(BaseModel):
+    """A view's region of the camera frame, in pixels (0-based)."""
+
+    x: int
+    y: int
+    width: int
+    height: int
+
+
+class ViewReply(BaseModel):
+    """How positions map to the frame's pixels (the vision's map): column = region.x +
+    (x − x_origin_mm) / mm_per_px; row = region.y + (height − 1) / 2 + sign · lateral / mm_per_px,
+    lateral being y in the x–y view and z in the x–z view."""
+
+    xy: RegionReply
+    xz: RegionReply
+    mm_per_px: float
+    x_origin_mm: float
+    y_sign: float
+    z_sign: float
+
+
+class LockState(BaseModel):
+    holder: str
+    since_s: float  # Unix time
+    yours: bool  # the caller presented this lock's key
+
+
+class CallerReply(BaseModel):
+    role: str
+    name: str
+
+
 class StateReply(BaseModel):
     mode: str
+    allowed: list[str]  # the transitions the state machine allows now
     frame: int
     time_s: float
     fault: str | None
@@ -102,7 +146,9 @@ class StateReply(BaseModel):
     estimate: dict[str, Any] | None
     instruments: dict[str, Any]
     limits: dict[str, Any]
-    lock: dict[str, Any] | None
+    view: ViewReply
+    lock: LockState | None
+    caller: CallerReply
     active_run: str | None
     active_campaign: str | None
 
@@ -141,8 +187,10 @@ def telemetry_json(s: Snapshot) -> dict[str, Any]:
         "frame": s.frame,
         "time_s": s.time_s,
         "mode": s.mode.value,
+        "allowed": [t.value for t in allowed(s.mode)],
         "estimate": estimate_json(s),
         "target_mm": s.target_mm,
+        "threshold_mm": s.threshold_mm,
         "error_mm": s.error_mm,
         "field": {
             "field_mt": f.field_t * 1e3,

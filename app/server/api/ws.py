@@ -1,5 +1,8 @@
 """WebSockets: telemetry (state changes, events, per-frame snapshots) and JPEG video.
 
+A video message is the frame's number (8 bytes, big-endian, unsigned) and then its JPEG, so a
+client can draw its own overlay from the telemetry of the same frame.
+
 Each client holds only the latest snapshot; a slow client skips frames, never slows the
 engine (the engine thread hands each message to the event loop once, `service.Hub`).
 """
@@ -7,6 +10,7 @@ engine (the engine thread hands each message to the event loop once, `service.Hu
 from __future__ import annotations
 
 import asyncio
+import struct
 
 import cv2
 import numpy as np
@@ -22,6 +26,7 @@ from app.server.service import Subscriber
 router = APIRouter(prefix="/api/v1/ws")
 JPEG_QUALITY = 85
 GREEN, RED, BLUE = (0, 200, 0), (0, 0, 255), (255, 128, 0)
+FRAME_NUMBER = struct.Struct(">Q")  # the header of every video message
 
 
 async def _accepted(websocket: WebSocket) -> bool:
@@ -109,9 +114,11 @@ async def video(websocket: WebSocket, overlay_on: bool = False, every: int = 1) 
             def encode(s: Snapshot = snapshot, image: NDArray[np.uint8] = snapshot.image) -> bytes:
                 picture = overlay(s, image, settings) if overlay_on else image
                 ok, data = cv2.imencode(".jpg", picture, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
-                return bytes(data) if ok else b""
+                return FRAME_NUMBER.pack(s.frame) + bytes(data) if ok else b""
 
-            await websocket.send_bytes(await asyncio.to_thread(encode))
+            message = await asyncio.to_thread(encode)
+            if message:
+                await websocket.send_bytes(message)
     except (WebSocketDisconnect, RuntimeError):
         pass
     finally:

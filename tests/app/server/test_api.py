@@ -1,6 +1,9 @@
 """The API end to end: the app around a running service on the simulated rig in virtual time."""
 
+import re
+import struct
 import time
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -8,6 +11,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from app.config import RigConfig
+from app.loop.modes import TRANSITIONS, Mode
 from app.server.api.app import create_app
 from app.server.service import Service
 from tests.polling import wait_for
@@ -180,7 +184,9 @@ def test_websocket_telemetry_and_video(client):
     assert {"mode", "estimate", "field", "coil_current_amplitude_a"} <= set(frames[0])
     with client.websocket_connect("/api/v1/ws/video?overlay_on=true") as ws:
         data = ws.receive_bytes()
-    picture = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    (frame,) = struct.unpack(">Q", data[:8])  # the frame's number, then its JPEG
+    assert frames[-1]["frame"] <= frame <= client.get("/api/v1/state").json()["frame"]
+    picture = cv2.imdecode(np.frombuffer(data[8:], np.uint8), cv2.IMREAD_COLOR)
     assert picture.shape == (740, 576, 3)
 
 
@@ -220,3 +226,61 @@ def test_a_campaign_pauses_at_a_step_boundary_resumes_and_aborts(client):
     assert outcomes[-1] == "skipped"
     assert client.post(f"{url}/jump").status_code == 422
     assert client.post("/api/v1/campaigns/c-none/pause").status_code == 404
+
+
+def test_the_state_offers_exactly_the_transitions_of_the_mode_table(client):
+    state = client.get("/api/v1/state").json()
+    assert state["mode"] == "IDLE"
+    from_table = {t.value for (m, t) in TRANSITIONS if m == Mode.IDLE}
+    assert set(state["allowed"]) == from_table == {"initialize", "start", "stop"}
+    with client.websocket_connect("/api/v1/ws/telemetry") as ws:
+        message = next(m for m in (ws.receive_json() for _ in range(5)) if m["type"] == "telemetry")
+    assert set(message["allowed"]) == from_table
+    headers = locked(client)
+    client.post("/api/v1/estop", headers=headers)
+    assert set(client.get("/api/v1/state").json()["allowed"]) == {"stop", "reset"}
+
+
+def test_the_state_gives_the_camera_map_the_caller_and_whose_lock_it_is(client):
+    camera = RigConfig().camera
+    view = client.get("/api/v1/state").json()["view"]
+    assert [view["xy"][k] for k in ("x", "y", "width", "height")] == list(camera.roi_xy)
+    assert [view["xz"][k] for k in ("x", "y", "width", "height")] == list(camera.roi_xz)
+    assert view["mm_per_px"] == camera.mm_per_px
+    assert view["x_origin_mm"] == camera.x_origin_mm
+    headers = locked(client)
+    mine = client.get("/api/v1/state", headers=headers).json()
+    assert mine["caller"] == {"role": "operator", "name": "local"}
+    assert mine["lock"]["holder"] == "test"
+    assert mine["lock"]["yours"] is True
+    client.cookies.clear()
+    assert client.get("/api/v1/state").json()["lock"]["yours"] is False
+
+
+def test_e_stop_latches_a_fault_naming_who_pressed_it_until_a_reset(client):
+    headers = locked(client)
+    assert client.post("/api/v1/start", headers=headers).json() == {"mode": "START"}
+    client.cookies.clear()  # no lock needed
+    assert client.post("/api/v1/estop").json() == {"mode": "FAULT"}
+    state = client.get("/api/v1/state").json()
+    assert state["fault"] == "emergency stop by local"
+    assert client.post("/api/v1/stop", headers=headers).json() == {"mode": "FAULT"}
+    assert client.post("/api/v1/reset", headers=headers).json() == {"mode": "IDLE"}
+    assert client.get("/api/v1/state").json()["fault"] is None
+
+
+def test_a_campaign_file_is_queued_from_its_text_or_refused_with_its_problem(client):
+    text = (Path(__file__).parents[3] / "campaigns" / "acoustic-sweep.toml").read_text()
+    queued = client.post("/api/v1/campaigns/text", json={"text": text, "format": "toml"})
+    assert queued.status_code == 201
+    record = client.get(f"/api/v1/campaigns/{queued.json()['id']}").json()
+    assert record["name"] == "acoustic sweep"
+    assert record["steps"] == 24  # 3 amplitudes × 2 repeats × 4 steps
+    broken = client.post("/api/v1/campaigns/text", json={"text": "steps = [", "format": "toml"})
+    assert broken.status_code == 422
+    assert "not valid TOML" in broken.json()["detail"]
+    unknown = '{"steps": [{"action": "levitate"}]}'
+    refused = client.post("/api/v1/campaigns/text", json={"text": unknown, "format": "json"})
+    assert refused.status_code == 422
+    assert "steps.0" in refused.json()["detail"]
+
