@@ -1,4 +1,5 @@
-"""The FastAPI application around a running `Service`."""
+"""The FastAPI application around a running `Service`: the API, the panel at `/` and the API's
+docs at `/docs`, all served from this process (no page asks any other host for anything)."""
 
 from __future__ import annotations
 
@@ -8,10 +9,16 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
+from fastapi.openapi.docs import get_swagger_ui_html
+from fastapi.responses import HTMLResponse
+from fastapi.staticfiles import StaticFiles
 
 from app.server.api import routes, ws
 from app.server.api.access import Access
 from app.server.service import Service
+from app.server.web import web_root
+
+SWAGGER = "/vendor/swagger-ui"
 
 
 def create_app(service: Service, *, close_on_shutdown: bool = True) -> FastAPI:
@@ -28,6 +35,8 @@ def create_app(service: Service, *, close_on_shutdown: bool = True) -> FastAPI:
         title="helixlab",
         summary="The magneto-acoustic microswimmer rig: state, control, runs and campaigns.",
         lifespan=lifespan,
+        docs_url=None,  # FastAPI's own page loads Swagger UI from a CDN; ours is vendored
+        redoc_url=None,
     )
     app.state.service = service
     app.state.access = Access(service.config.server.tokens)
@@ -41,4 +50,17 @@ def create_app(service: Service, *, close_on_shutdown: bool = True) -> FastAPI:
         )
     app.include_router(routes.router)
     app.include_router(ws.router)
+
+    @app.get("/docs", include_in_schema=False)
+    async def docs() -> HTMLResponse:
+        return get_swagger_ui_html(
+            openapi_url=app.openapi_url or "/openapi.json",
+            title="helixlab API",
+            swagger_js_url=f"{SWAGGER}/swagger-ui-bundle.js",
+            swagger_css_url=f"{SWAGGER}/swagger-ui.css",
+            swagger_favicon_url="data:,",
+            swagger_ui_parameters={"validatorUrl": None},
+        )
+
+    app.mount("/", StaticFiles(directory=web_root(), html=True), name="panel")
     return app

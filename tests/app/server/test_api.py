@@ -284,3 +284,14 @@ def test_a_campaign_file_is_queued_from_its_text_or_refused_with_its_problem(cli
     assert refused.status_code == 422
     assert "steps.0" in refused.json()["detail"]
 
+
+def test_the_panel_and_the_docs_are_served_with_no_outside_asset(client):
+    page = client.get("/")
+    assert page.status_code == 200
+    assert '<script type="module" src="panel/main.js">' in page.text
+    assert client.get("/panel/main.js").headers["content-type"].startswith("text/javascript")
+    docs = client.get("/docs").text
+    assert "/vendor/swagger-ui/swagger-ui-bundle.js" in docs
+    assert not re.search(r"https?://", docs)
+    assert client.get("/vendor/swagger-ui/swagger-ui-bundle.js").status_code == 200
+    assert client.get("/redoc").status_code == 404
