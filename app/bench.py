@@ -10,6 +10,8 @@
   both computed the same thing.
 - the closed loop (`app.bench_loop`): vision per frame, loop latency and rate.
 - the server (`app.bench_server`): frame rate with 20 WebSocket clients, `GET /state` latency.
+- the browser panel (`app.bench_panel`): frames and redraws a page sustains, the engine's rate
+  with three panels open.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from app import bench_loop, bench_server
+from app import bench_loop, bench_panel, bench_server
 from simulators.twin.acoustics import AcousticField, Burst, attenuation_np_m
 from simulators.twin.chain import acoustic_load, helix_chain
 from simulators.twin.channel import Channel
@@ -138,4 +140,5 @@ def run_all(quick: bool = False) -> dict[str, Any]:
     results.update(bench_loop.loop_latency(1.0 if quick else 10.0))
     results.update(bench_loop.loop_rate(1.0 if quick else 10.0))
     results.update(bench_server.server_benchmarks(1.0 if quick else 10.0))
+    results.update(bench_panel.panel_benchmarks(1.0 if quick else 10.0))
     return results

@@ -9,6 +9,8 @@ import socket
 import tempfile
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +33,29 @@ def _free_port() -> int:
         return port
 
 
-def _frame_rate(service: Service, seconds: float) -> float:
+@contextmanager
+def serving() -> Iterator[tuple[Service, int]]:
+    """The simulated rig at 30 fps, served by uvicorn in a thread on a free loopback port, past
+    its start-up (whose late frames the wall clock lets catch up)."""
+    port = _free_port()
+    with tempfile.TemporaryDirectory() as data:
+        service = Service(RigConfig(), Path(data))
+        server = uvicorn.Server(
+            uvicorn.Config(create_app(service), host="127.0.0.1", port=port, log_level="warning")
+        )
+        thread = threading.Thread(target=server.run, daemon=True)
+        thread.start()
+        while not server.started:
+            time.sleep(0.05)
+        time.sleep(2.0)
+        try:
+            yield service, port
+        finally:
+            server.should_exit = True
+            thread.join(timeout=60)
+
+
+def frame_rate(service: Service, seconds: float) -> float:
     start_frame, start_s = service.engine.frame, time.perf_counter()
     time.sleep(seconds)
     return (service.engine.frame - start_frame) / (time.perf_counter() - start_s)
@@ -62,38 +86,24 @@ def _clients(url: str, stop: threading.Event, counts: list[int]) -> None:
 
 
 def server_benchmarks(seconds: float) -> dict[str, Any]:
-    port = _free_port()
-    with tempfile.TemporaryDirectory() as data:
-        service = Service(RigConfig(), Path(data))
-        server = uvicorn.Server(
-            uvicorn.Config(create_app(service), host="127.0.0.1", port=port, log_level="warning")
-        )
-        thread = threading.Thread(target=server.run, daemon=True)
-        thread.start()
-        while not server.started:
-            time.sleep(0.05)
-        time.sleep(2.0)  # past the start-up, whose late frames the wall clock lets catch up
-        try:
-            alone_fps = _frame_rate(service, seconds)
-            stop, counts = threading.Event(), [0] * CLIENTS
-            url = f"ws://127.0.0.1:{port}/api/v1/ws/telemetry"
-            readers = threading.Thread(target=_clients, args=(url, stop, counts), daemon=True)
-            readers.start()
-            time.sleep(1.0)  # all connected
-            received_before = sum(counts)
-            crowded_fps = _frame_rate(service, seconds)
-            received = sum(counts) - received_before
-            stop.set()
-            readers.join(timeout=30)
-            latencies_ms = []
-            with httpx.Client(base_url=f"http://127.0.0.1:{port}/api/v1") as http:
-                for _ in range(200):
-                    started = time.perf_counter()
-                    http.get("/state").raise_for_status()
-                    latencies_ms.append((time.perf_counter() - started) * 1e3)
-        finally:
-            server.should_exit = True
-            thread.join(timeout=60)
+    with serving() as (service, port):
+        alone_fps = frame_rate(service, seconds)
+        stop, counts = threading.Event(), [0] * CLIENTS
+        url = f"ws://127.0.0.1:{port}/api/v1/ws/telemetry"
+        readers = threading.Thread(target=_clients, args=(url, stop, counts), daemon=True)
+        readers.start()
+        time.sleep(1.0)  # all connected
+        received_before = sum(counts)
+        crowded_fps = frame_rate(service, seconds)
+        received = sum(counts) - received_before
+        stop.set()
+        readers.join(timeout=30)
+        latencies_ms = []
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}/api/v1") as http:
+            for _ in range(200):
+                started = time.perf_counter()
+                http.get("/state").raise_for_status()
+                latencies_ms.append((time.perf_counter() - started) * 1e3)
     return {
         "server_engine_fps_no_clients": alone_fps,
         "server_engine_fps_20_ws_clients": crowded_fps,

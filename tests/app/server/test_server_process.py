@@ -4,7 +4,6 @@ start marks the run interrupted. SIGTERM closes the run properly."""
 import csv
 import json
 import signal
-import socket
 import subprocess
 import time
 
@@ -15,32 +14,7 @@ import pytest
 from app.server.client import Client, ClientError
 from tests.console import HELIXLAB
 from tests.polling import wait_for
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def start_server(data_dir, port) -> subprocess.Popen:
-    arguments = ["serve", "--virtual-time", "--data-dir", str(data_dir), "--port", str(port)]
-    server = subprocess.Popen(
-        [str(HELIXLAB), *arguments],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-    )
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        try:
-            httpx.get(f"http://127.0.0.1:{port}/api/v1/state", timeout=1.0)
-            return server
-        except httpx.TransportError:
-            if server.poll() is not None:
-                raise AssertionError(server.stderr.read().decode()) from None
-            time.sleep(0.2)
-    server.kill()
-    raise AssertionError("the server did not come up")
+from tests.servers import free_port, start_server
 
 
 def recording_run(api: httpx.Client) -> str:

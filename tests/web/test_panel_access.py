@@ -1,0 +1,93 @@
+"""The panel around the server: it survives the server's death, asks for a token once where
+tokens are configured, and serves the API's docs with no outside request."""
+
+import re
+import signal
+
+from playwright.sync_api import expect
+
+from tests.servers import free_port, start_server, stop_server
+from tests.web.conftest import shoot
+
+OBSERVER = "observer-token-0123456789"
+OPERATOR = "operator-token-0123456789"
+
+
+def test_the_panel_goes_stale_when_the_server_dies_and_recovers_by_itself(panels, tmp_path):
+    port = free_port()
+    server = start_server(tmp_path, port, virtual_time=False)
+    try:
+        page = panels.open(f"http://127.0.0.1:{port}")
+        page.guard.allowed += [  # the browser reports the refused connections while it is down
+            re.compile(r"ERR_CONNECTION_(REFUSED|RESET)"),
+            re.compile(r"WebSocket connection to .* failed"),
+        ]
+        sockets = {"open": 0, "most": 0}
+
+        def opened(ws) -> None:
+            if "/ws/telemetry" not in ws.url:
+                return
+            sockets["open"] += 1
+            sockets["most"] = max(sockets["most"], sockets["open"])
+            ws.on("close", lambda _: sockets.__setitem__("open", sockets["open"] - 1))
+
+        page.on("websocket", opened)
+        page.reload()
+        connection = page.get_by_test_id("connection")
+        expect(connection).to_have_text("live", timeout=30_000)
+
+        server.send_signal(signal.SIGKILL)
+        server.wait(timeout=30)
+        expect(connection).not_to_have_text("live", timeout=5000)
+        expect(page.get_by_test_id("strip")).to_have_class(re.compile("stale"))
+        shoot(page, "11-server-gone")
+
+        server = start_server(tmp_path, port, virtual_time=False)
+        expect(connection).to_have_text("live", timeout=60_000)
+        expect(page.get_by_test_id("strip")).not_to_have_class(re.compile("stale"))
+        assert sockets["most"] == 1  # never two telemetry sockets at once
+        assert sockets["open"] == 1
+    finally:
+        stop_server(server)
+
+
+def test_with_tokens_the_panel_asks_once_and_an_observer_only_watches(panels, tmp_path):
+    config = tmp_path / "rig.toml"
+    config.write_text(
+        f'[[server.tokens]]\ntoken = "{OBSERVER}"\nrole = "observer"\nname = "visitor"\n'
+        f'[[server.tokens]]\ntoken = "{OPERATOR}"\nrole = "operator"\nname = "ana"\n'
+    )
+    port = free_port()
+    server = start_server(tmp_path / "data", port, virtual_time=False, config=config)
+    try:
+        url = f"http://127.0.0.1:{port}"
+        observer = panels.open(url, wait_live=False)
+        observer.guard.allowed.append(re.compile(r"status of 401"))  # before the token
+        observer.locator('input[name="token"]').fill(OBSERVER)
+        observer.get_by_role("button", name="Use this token").click()
+        expect(observer.get_by_test_id("connection")).to_have_text("live", timeout=30_000)
+        expect(observer.get_by_test_id("strip")).to_contain_text("as observer")
+        expect(observer.get_by_test_id("estop")).to_be_disabled()
+        expect(observer.get_by_role("button", name="Take lock")).to_be_disabled()
+        expect(observer.get_by_test_id("readonly")).to_contain_text("observer")
+        observer.reload()  # the token is kept: no second prompt
+        expect(observer.get_by_test_id("connection")).to_have_text("live", timeout=30_000)
+        expect(observer.locator('input[name="token"]')).to_have_count(0)
+        shoot(observer, "12-observer")
+
+        operator = panels.open(url, wait_live=False)
+        operator.guard.allowed.append(re.compile(r"status of 401"))
+        operator.locator('input[name="token"]').fill(OPERATOR)
+        operator.get_by_role("button", name="Use this token").click()
+        operator.get_by_role("button", name="Take lock").click()
+        expect(operator.get_by_test_id("lock")).to_contain_text("you")
+        expect(observer.get_by_test_id("lock")).to_contain_text("lock: panel")
+    finally:
+        stop_server(server)
+
+
+def test_the_api_docs_render_offline(panels, rig):
+    page = panels.open(f"{rig}/docs", wait_live=False)
+    expect(page.locator(".swagger-ui .info .title")).to_contain_text("helixlab")
+    expect(page.locator(".opblock").first).to_be_visible()
+    shoot(page, "13-api-docs")
