@@ -87,8 +87,10 @@ function ModeControls() {
 export function LivePage() {
   return html`<div class="live">
     <${Video} />
-    <${ModeControls} />
+    <div class="side">
+      <${ModeControls} />
+      <${EventLog} />
+    </div>
     <${LivePlots} />
-    <${EventLog} />
   </div>`;
 }
