@@ -241,7 +241,9 @@ class Engine:
             self._configure(command)
             return self.mode
         if isinstance(command, EmergencyStop):
-            self._safe_outputs()  # again if already in FAULT: the button must always work
+            self._event("emergency_stop", by=command.by)
+            if self.mode == Mode.FAULT:  # latched already: the button still switches all off
+                self._safe_outputs()
             self._enter_fault(f"emergency stop by {command.by}")
             return self.mode
         target = next_mode(self.mode, TRANSITION_OF[type(command)])

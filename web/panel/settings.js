@@ -27,7 +27,7 @@ function resolve(all, schema) {
   if (schema.$ref) return resolve(all, all[schema.$ref.split("/").pop()]);
   if (schema.anyOf) {
     const inner = schema.anyOf.find((s) => s.type !== "null");
-    return { ...resolve(all, inner), nullable: true };
+    return { ...resolve(all, inner), nullable: true, default: schema.default };
   }
   return schema;
 }

@@ -124,12 +124,19 @@ def _view(service: Service) -> ViewReply:
     )
 
 
+def _lock(service: Service, request: Request) -> LockState | None:
+    held = service.lock.held
+    if held is None:
+        return None
+    yours = service.lock.holds(lock_key(request))
+    return LockState(holder=held.holder, since_s=held.since_s, yours=yours)
+
+
 @router.get("/state")
 async def state(request: Request, service: ServiceDep, caller: Observer) -> StateReply:
     engine, rig, config = service.engine, service.rig, service.engine.config
     last = engine.last
     coils, generator = rig.coils.limits, rig.generator.limits
-    held = service.lock.held
     recorder = service.recorder
     mode = engine.mode
     return StateReply(
@@ -161,13 +168,7 @@ async def state(request: Request, service: ServiceDep, caller: Observer) -> Stat
             "transducer_band_hz": generator.transducer_band_hz,
         },
         view=_view(service),
-        lock=None
-        if held is None
-        else LockState(
-            holder=held.holder,
-            since_s=held.since_s,
-            yours=service.lock.holds(lock_key(request)),
-        ),
+        lock=_lock(service, request),
         caller=CallerReply(role=caller.role, name=caller.name),
         active_run=None if recorder.active is None else recorder.active.id,
         active_campaign=service.campaigns.active_id,

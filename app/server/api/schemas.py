@@ -65,7 +65,7 @@ class AcousticPreview(BaseModel):
 class CampaignText(BaseModel):
     """A campaign file's text, as uploaded or pasted."""
 
-    text: str
+    text: str = Field(max_length=1_000_000)
     format: Literal["toml", "json"] = "toml"
 
 

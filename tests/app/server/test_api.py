@@ -264,6 +264,8 @@ def test_e_stop_latches_a_fault_naming_who_pressed_it_until_a_reset(client):
     assert client.post("/api/v1/estop").json() == {"mode": "FAULT"}
     state = client.get("/api/v1/state").json()
     assert state["fault"] == "emergency stop by local"
+    assert client.post("/api/v1/estop").json() == {"mode": "FAULT"}  # again: still latched
+    assert client.get("/api/v1/state").json()["fault"] == "emergency stop by local"
     assert client.post("/api/v1/stop", headers=headers).json() == {"mode": "FAULT"}
     assert client.post("/api/v1/reset", headers=headers).json() == {"mode": "IDLE"}
     assert client.get("/api/v1/state").json()["fault"] is None
