@@ -12,6 +12,7 @@ end with an on-demand write of 0 V to all three channels, so the coils are never
 from __future__ import annotations
 
 import contextlib
+import functools
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -31,6 +32,23 @@ INSTALL_HINT = (
     "coils, or set `simulated = true` under [coils] in the configuration to use the simulated "
     "coil output."
 )
+
+
+def grpc_task_factory(address: str) -> tuple[Callable[[], Any], Callable[[], None]]:
+    """Tasks on an NI gRPC Device Server at `address` ("host:port"), through nidaqmx's gRPC
+    interpreter, and the closer of their channel. Large writes need a raised message limit."""
+    import grpc  # nidaqmx's `grpc` extra
+
+    limit = 256 * 1024 * 1024
+    channel = grpc.insecure_channel(
+        address,
+        options=[
+            ("grpc.max_send_message_length", limit),
+            ("grpc.max_receive_message_length", limit),
+        ],
+    )
+    options = nidaqmx.GrpcSessionOptions(channel, "")  # "": a new session for every task
+    return functools.partial(nidaqmx.Task, grpc_options=options), channel.close
 
 
 class NidaqCoilOutput:

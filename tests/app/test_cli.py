@@ -163,6 +163,32 @@ def test_sim_instrument_serves_a_33220a_until_interrupted():
     assert "cannot listen" in done.stderr
 
 
+def test_sim_instrument_serves_a_daqmx_device_to_any_nidaqmx_program():
+    import re
+    import signal
+
+    from drivers.nidaq import grpc_task_factory
+
+    server = subprocess.Popen(
+        [str(HELIXLAB), "sim-instrument", "daqmx", "--port", "0", "--model", "PCI-6259"],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        banner = server.stderr.readline()
+        address = re.search(r"at (127\.0\.0\.1:\d+)", banner).group(1)
+        factory, close_channel = grpc_task_factory(address)
+        task = factory()
+        task.ao_channels.add_ao_voltage_chan("Dev1/ao0:3")  # a 6259 has four
+        task.write([1.0, 2.0, 3.0, 4.0], auto_start=True)
+        assert task.devices[0].product_type == "PCI-6259"
+        task.close()
+        close_channel()
+    finally:
+        server.send_signal(signal.SIGINT)
+        assert server.wait(timeout=10) == 0
+
+
 def test_check_rig_brings_the_simulated_rig_up_and_down():
     out = run_json("check-rig")
     assert out["coils"]["simulated"] is True
