@@ -30,8 +30,25 @@ class CoilAxisConfig(Model):
     daq_channel: str
 
 
+class ScheduledFault(Model):
+    """A fault the simulated DAQ device suffers at a time of the simulation."""
+
+    at_s: NonNegative
+    fault: Literal["underflow", "timeout", "removed", "stuck"]
+    channel: str = ""  # stuck: the physical channel, e.g. "Dev1/ao1"
+    value_v: Annotated[float, Field(ge=-10.0, le=10.0)] = 0.0  # stuck: the value it holds (V)
+
+
 class CoilsConfig(Model):
     simulated: bool = True
+    # simulated: "model", the in-process coil output (fast); "daqmx-grpc", the real driver and
+    # nidaqmx over gRPC to a simulated NI-DAQmx device that feeds the amplifier model and twin
+    backend: Literal["model", "daqmx-grpc"] = "model"
+    # daqmx-grpc: where the simulated device listens ("" a free loopback port); not simulated:
+    # an NI gRPC Device Server in front of the real DAQ ("" the local NI-DAQmx driver)
+    grpc_address: str = ""
+    device_model: Literal["PCIe-6738", "PCI-6259"] = "PCIe-6738"  # daqmx-grpc
+    faults: list[ScheduledFault] = []  # daqmx-grpc: injected into the simulated device
     x: CoilAxisConfig = CoilAxisConfig(turns=45, radius_mm=40, daq_channel="ao0")
     y: CoilAxisConfig = CoilAxisConfig(turns=62, radius_mm=55, daq_channel="ao1")
     z: CoilAxisConfig = CoilAxisConfig(turns=78, radius_mm=70, daq_channel="ao2")

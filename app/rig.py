@@ -13,6 +13,7 @@ import contextlib
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -26,6 +27,10 @@ from simulators.agilent33220a import Agilent33220A as SimulatedGenerator
 from simulators.agilent33220a import GeneratorOutput
 from simulators.camera import SimulatedCamera
 from simulators.coil_output import AmplifierModel, SimulatedCoilOutput
+from simulators.daqmx_grpc.device import MODELS as DEVICE_MODELS
+from simulators.daqmx_grpc.device import DeviceFault, SimulatedDaqmx, SteppedTime
+from simulators.daqmx_grpc.feed import TwinFeed
+from simulators.daqmx_grpc.server import DaqmxServer
 from simulators.renderer import CameraLayout, RenderStyle
 from simulators.scpi_server import ScpiServer
 from simulators.transducer import AcousticChain
@@ -148,6 +153,7 @@ class Rig:
     twin: Twin | None = None
     simulated_generator: SimulatedGenerator | None = None  # for fault injection
     simulated_coils: SimulatedCoilOutput | None = None  # for fault injection
+    simulated_daqmx: SimulatedDaqmx | None = None  # the coils' device, on the daqmx-grpc path
     _closers: contextlib.ExitStack = field(default_factory=contextlib.ExitStack)
 
     def close(self) -> None:
@@ -172,10 +178,18 @@ def assemble(config: RigConfig, pace: Callable[[float], None] | None = None) -> 
             start_m = None if start is None else np.array(start) * MM
             twin = Twin(twin_config(config), seed=config.seed, position_m=start_m)
 
-        output = _coil_output(config, twin)
+        daqmx = feed = None
+        address = config.coils.grpc_address  # of an NI gRPC Device Server, if any
+        if config.coils.simulated and config.coils.backend == "daqmx-grpc":
+            if twin is None:
+                raise AssertionError("a simulated DAQ device needs the twin")
+            daqmx, feed, address = _simulated_daqmx(config, twin, opened)
+        output = _coil_output(config, twin, address, opened)
         coils = GuardedCoilOutput(output, coil_limits(config))
         coils.start()
         opened.callback(coils.stop)
+        if daqmx is not None:
+            opened.callback(daqmx.run_free)  # first: the ramp down plays without frames
 
         simulated_generator = None
         resource = config.generator.visa_resource
@@ -192,7 +206,7 @@ def assemble(config: RigConfig, pace: Callable[[float], None] | None = None) -> 
         generator = GuardedFunctionGenerator(driver, generator_limits(config))
         generator.output_off()  # whatever it was left doing, it starts silent
 
-        camera = _camera(config, twin, simulated_generator, pace)
+        camera = _camera(config, twin, simulated_generator, feed, pace)
         camera.open()
         opened.callback(camera.close)
         opened.callback(generator.output_off)  # closing runs backwards: the transducer first
@@ -200,31 +214,69 @@ def assemble(config: RigConfig, pace: Callable[[float], None] | None = None) -> 
         opened.close()
         raise
     simulated_coils = output if isinstance(output, SimulatedCoilOutput) else None
-    return Rig(config, coils, generator, camera, twin, simulated_generator, simulated_coils, opened)
+    return Rig(
+        config, coils, generator, camera, twin, simulated_generator, simulated_coils, daqmx, opened
+    )
 
 
-def _coil_output(config: RigConfig, twin: Twin | None) -> CoilOutput:
-    d = config.daq
-    if config.coils.simulated:
+def _amplifiers(config: RigConfig) -> tuple[AmplifierModel, AmplifierModel, AmplifierModel]:
+    x, y, z = (
+        AmplifierModel(a.amplifier_a_per_v, a.current_limit_a, a.time_constant_ms * MM)
+        for a in config.coils.axes
+    )
+    return x, y, z
+
+
+def _simulated_daqmx(
+    config: RigConfig, twin: Twin, opened: contextlib.ExitStack
+) -> tuple[SimulatedDaqmx, TwinFeed, str]:
+    """The simulated NI-DAQmx device on its gRPC server (and its address), in the twin's time,
+    feeding the amplifier model and the twin."""
+    c, d = config.coils, config.daq
+    daqmx = SimulatedDaqmx(
+        {d.device: DEVICE_MODELS[c.device_model]}, SteppedTime(twin.state.time_s)
+    )
+    host, _, port = (c.grpc_address or "127.0.0.1:0").rpartition(":")
+    server = DaqmxServer(daqmx, host or "127.0.0.1", int(port or 0)).start()
+    opened.callback(server.stop)
+    feed = TwinFeed(
+        daqmx,
+        twin,
+        [f"{d.device}/{a.daq_channel}" for a in c.axes],
+        _amplifiers(config),
+        frame_period_s=1.0 / config.camera.fps,
+        block_s=d.chunk_ms * MM,
+        faults=[(f.at_s, DeviceFault(f.fault), f.channel, f.value_v) for f in c.faults],
+    )
+    return daqmx, feed, server.address
+
+
+def _coil_output(
+    config: RigConfig, twin: Twin | None, grpc_address: str, opened: contextlib.ExitStack
+) -> CoilOutput:
+    d, c = config.daq, config.coils
+    if c.simulated and c.backend == "model":
         if twin is None:
             raise AssertionError("a simulated coil output needs the twin")
-        x, y, z = (
-            AmplifierModel(a.amplifier_a_per_v, a.current_limit_a, a.time_constant_ms * MM)
-            for a in config.coils.axes
-        )
         return SimulatedCoilOutput(
-            twin, (x, y, z), rate_hz=d.rate_hz, chunk_s=d.chunk_ms * MM, ramp_s=d.ramp_ms * MM,
-            range_v=d.range_v,
+            twin, _amplifiers(config), rate_hz=d.rate_hz, chunk_s=d.chunk_ms * MM,
+            ramp_s=d.ramp_ms * MM, range_v=d.range_v,
         )  # fmt: skip
-    from drivers.nidaq import NidaqCoilOutput  # real hardware only
+    from drivers.nidaq import NidaqCoilOutput, grpc_task_factory  # nidaqmx: not in every rig
 
+    settings: dict[str, Any] = {}
+    if grpc_address:
+        factory, close_channel = grpc_task_factory(grpc_address)
+        opened.callback(close_channel)
+        settings["task_factory"] = factory
     return NidaqCoilOutput(
         d.device,
-        [a.daq_channel for a in config.coils.axes],
+        [a.daq_channel for a in c.axes],
         rate_hz=d.rate_hz,
         chunk_s=d.chunk_ms * MM,
         ramp_s=d.ramp_ms * MM,
         range_v=d.range_v,
+        **settings,
     )
 
 
@@ -232,6 +284,7 @@ def _camera(
     config: RigConfig,
     twin: Twin | None,
     generator: SimulatedGenerator | None,
+    coil_feed: TwinFeed | None,
     pace: Callable[[float], None] | None,
 ) -> Camera:
     c = config.camera
@@ -252,9 +305,24 @@ def _camera(
         RenderStyle(noise_sigma=c.noise_grey, blur_sigma_px=c.blur_px),
         fps=c.fps,
         seed=config.seed,
-        before_frame=_transducer_feed(config, twin, generator),
+        before_frame=_before_frame(_transducer_feed(config, twin, generator), coil_feed),
         pace=pace,
     )
+
+
+def _before_frame(
+    transducer: Callable[[float], None] | None, coils: TwinFeed | None
+) -> Callable[[float], None] | None:
+    """What the simulated instruments hand the twin before each frame."""
+    hooks = [h for h in (transducer, None if coils is None else coils.before_frame) if h]
+    if len(hooks) < 2:
+        return hooks[0] if hooks else None
+
+    def both(start_s: float) -> None:
+        for hook in hooks:
+            hook(start_s)
+
+    return both
 
 
 def _transducer_feed(

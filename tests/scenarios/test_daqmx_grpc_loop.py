@@ -1,0 +1,58 @@
+"""The whole loop with the real coil driver and the real nidaqmx library in it: engine →
+NidaqCoilOutput → nidaqmx (gRPC) → the simulated NI-DAQmx device → amplifier model → twin, in
+virtual time (the device's clock steps with the twin's)."""
+
+import pytest
+from nidaqmx.error_codes import DAQmxErrors
+
+from app.config import RigConfig
+from app.loop.commands import Initialize, Start
+from app.loop.control import FixedTarget
+from app.loop.engine import Engine
+from app.loop.modes import Mode
+from app.rig import assemble
+from tests.scenarios.test_closed_loop import run, run_while
+
+GRPC = {"backend": "daqmx-grpc"}
+
+
+def test_initialize_reaches_its_target_with_the_coils_on_the_grpc_path():
+    config = RigConfig.model_validate({"coils": GRPC, "swimmer": {"start_mm": (10.5, 0.3, -0.2)}})
+    with assemble(config) as rig:
+        engine = Engine(rig)
+        engine.submit(Initialize(FixedTarget((8.0, 0.0, 0.0)), threshold_mm=0.1, timeout_s=30.0))
+        snapshots = run_while(engine, Mode.INITIALIZE, limit_s=31.0)
+        assert rig.simulated_daqmx is not None
+        tasks = list(rig.simulated_daqmx.tasks.values())
+    last = snapshots[-1]
+    assert last.mode == Mode.START, last.fault
+    assert max(abs(e) for e in last.error_mm) <= 0.1
+    (task,) = tasks  # the driver's one streaming task, fed without an underflow
+    assert task.error is None
+    assert task.generated >= 20_000 * len(snapshots) / 30 * 0.99
+
+
+@pytest.mark.parametrize(
+    ("fault", "code"),
+    [
+        ("underflow", DAQmxErrors.GEN_STOPPED_TO_PREVENT_REGEN_OF_OLD_SAMPLES),
+        ("timeout", DAQmxErrors.SAMPLES_CAN_NOT_YET_BE_WRITTEN),
+        ("removed", DAQmxErrors.DEVICE_REMOVED),
+    ],
+)
+def test_a_fault_of_the_device_is_a_fault_of_the_engine_with_outputs_at_zero(fault, code):
+    coils = GRPC | {"faults": [{"at_s": 1.0, "fault": fault}]}
+    config = RigConfig.model_validate({"coils": coils, "swimmer": {"start_mm": (9.0, 0.0, 0.0)}})
+    with assemble(config) as rig:
+        engine = Engine(rig)
+        engine.submit(Start())
+        snapshots = run(engine, 0.5)
+        assert snapshots[-1].mode == Mode.START
+        snapshots = run_while(engine, Mode.START, limit_s=5.0)
+        outputs = [rig.simulated_daqmx.output(f"Dev1/ao{k}") for k in range(3)]
+        currents = rig.twin.coil_currents
+    assert snapshots[-1].mode == Mode.FAULT
+    assert f"Status Code: {code.value}" in engine.fault
+    assert outputs == [0.0, 0.0, 0.0]
+    assert currents.amplitude_a == (0.0, 0.0, 0.0)  # the amplifiers see no drive
+    assert currents.offset_a == (0.0, 0.0, 0.0)
