@@ -9,6 +9,7 @@
   implementation, measured in the same run; its answer is compared with ours as a check that
   both computed the same thing.
 - the closed loop (`app.bench_loop`): vision per frame, loop latency and rate.
+- the coils through nidaqmx over gRPC (`app.bench_daqmx`): a write's round trip, loop latency.
 - the server (`app.bench_server`): frame rate with 20 WebSocket clients, `GET /state` latency.
 - the browser panel (`app.bench_panel`): frames and redraws a page sustains, the engine's rate
   with three panels open.
@@ -24,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from app import bench_loop, bench_panel, bench_server
+from app import bench_daqmx, bench_loop, bench_panel, bench_server
 from simulators.twin.acoustics import AcousticField, Burst, attenuation_np_m
 from simulators.twin.chain import acoustic_load, helix_chain
 from simulators.twin.channel import Channel
@@ -139,6 +140,7 @@ def run_all(quick: bool = False) -> dict[str, Any]:
     results.update(bench_loop.vision_speed(20 if quick else 200))
     results.update(bench_loop.loop_latency(1.0 if quick else 10.0))
     results.update(bench_loop.loop_rate(1.0 if quick else 10.0))
+    results.update(bench_daqmx.daqmx_benchmarks(1.0 if quick else 10.0, 20 if quick else 500))
     results.update(bench_server.server_benchmarks(1.0 if quick else 10.0))
     results.update(bench_panel.panel_benchmarks(1.0 if quick else 10.0))
     return results

@@ -97,9 +97,12 @@ def vision_speed(repeats: int) -> dict[str, float]:
     }
 
 
-def loop_latency(seconds: float) -> dict[str, float]:
-    """p50/p99 of frame in hand → coils written, at the camera's 30 fps on the wall clock."""
-    with assemble(RigConfig(), pace=WallClock()) as rig:
+def loop_latency(
+    seconds: float, config: RigConfig | None = None, suffix: str = ""
+) -> dict[str, float]:
+    """p50/p99 of frame in hand → coils written, at the camera's 30 fps on the wall clock (the
+    default rig, or `config`, its keys ending in `suffix`)."""
+    with assemble(config or RigConfig(), pace=WallClock()) as rig:
         engine = Engine(rig)
         engine.submit(Start())
         started = time.perf_counter()
@@ -107,9 +110,9 @@ def loop_latency(seconds: float) -> dict[str, float]:
         wall_s = time.perf_counter() - started
     latencies_ms = np.array([s.loop_latency_s for s in snapshots[1:]]) * 1e3
     return {
-        "loop_latency_p50_ms": float(np.percentile(latencies_ms, 50)),
-        "loop_latency_p99_ms": float(np.percentile(latencies_ms, 99)),
-        "loop_wall_clock_fps": len(snapshots) / wall_s,
+        f"loop_latency_p50_ms{suffix}": float(np.percentile(latencies_ms, 50)),
+        f"loop_latency_p99_ms{suffix}": float(np.percentile(latencies_ms, 99)),
+        f"loop_wall_clock_fps{suffix}": len(snapshots) / wall_s,
     }
 
 
