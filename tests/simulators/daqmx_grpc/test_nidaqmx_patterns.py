@@ -190,3 +190,15 @@ def test_an_rpc_it_does_not_implement_says_so(new_task):
     with pytest.raises(RpcError) as unsupported:
         task.ai_channels.add_ai_voltage_chan("Dev1/ai0")
     assert "not supported" in str(unsupported.value)
+
+
+def test_the_driver_version_and_the_devices_are_the_simulated_ones(new_task):
+    import nidaqmx
+
+    task = new_task()
+    system = nidaqmx.system.System(grpc_options=task._grpc_options)
+    assert system.driver_version == (25, 3, 0)
+    assert [d.name for d in system.devices] == ["Dev1"]
+    (device,) = system.devices
+    assert device.ao_max_rate == 1.0e6
+    assert [c.name for c in device.ao_physical_chans][:2] == ["Dev1/ao0", "Dev1/ao1"]
