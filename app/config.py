@@ -18,7 +18,9 @@ NonNegative = Annotated[float, Field(ge=0)]
 
 
 class Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    """Every configuration model: unknown keys refused, NaN and ±inf refused everywhere."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class CoilAxisConfig(Model):
@@ -118,7 +120,7 @@ class CameraConfig(Model):
     serial: str | None = None  # basler: None takes the first camera
     width_px: Annotated[int, Field(gt=0)] = 576  # even: video encoders drop an odd column
     height_px: Annotated[int, Field(gt=0)] = 740
-    fps: Positive = 30.0
+    fps: Annotated[float, Field(ge=0.1, le=1000)] = 30.0
     mm_per_px: Positive = 0.0317
     roi_xy: tuple[int, int, int, int] = (0, 0, 575, 284)  # x, y, width, height (0-based)
     roi_xz: tuple[int, int, int, int] = (0, 475, 575, 264)
@@ -156,30 +158,39 @@ class ChannelConfig(Model):
     poiseuille_mm_s: float = 0.0
 
 
+# Physical ranges of the operator's settings, stated in the schema (the limits guard still has
+# the last word on what reaches an instrument).
+FieldMt = Annotated[float, Field(gt=0, le=100)]
+Gain = Annotated[float, Field(gt=0, le=10)]
+OffsetMt = Annotated[float, Field(ge=-100, le=100)]
+RateHz = Annotated[float, Field(ge=0, le=500)]
+ControlGain = Annotated[float, Field(ge=0, le=100)]
+
+
 class DriveConfig(Model):
     """The operator's presets (the GUI's coil control): B0, the sense, and the rotation rates at
     which the swimmer sinks, stays put and rises. Rates are magnitudes; `direction` signs them."""
 
-    field_mt: Positive = 5.0
+    field_mt: FieldMt = 5.0  # the limits guard has the last word
     direction: Literal["pusher", "puller"] = "pusher"
-    f_down_hz: NonNegative = 1.0  # twin: below ~0.7 Hz the head-heavy swimmer tips over
-    f_hover_hz: NonNegative = 1.97  # the simulated printed swimmer in glycerol: ±0.002 mm/s
-    f_up_hz: NonNegative = 5.0
+    f_down_hz: RateHz = 1.0  # twin: below ~0.7 Hz the head-heavy swimmer tips over
+    f_hover_hz: RateHz = 1.97  # the simulated printed swimmer in glycerol: ±0.002 mm/s
+    f_up_hz: RateHz = 5.0
     profiles: tuple[Literal["sine", "cosine"], Literal["sine", "cosine"]] = ("sine", "cosine")
-    gain: tuple[Positive, Positive, Positive] = (1.0, 1.0, 1.0)  # per axis: balance the coils
-    offset_mt: tuple[float, float, float] = (0.0, 0.0, 0.0)  # per axis: a DC field
+    gain: tuple[Gain, Gain, Gain] = (1.0, 1.0, 1.0)  # per axis: balance the coils
+    offset_mt: tuple[OffsetMt, OffsetMt, OffsetMt] = (0.0, 0.0, 0.0)  # per axis: a DC field
 
 
 class ControlConfig(Model):
     """The control law (`app.loop.control`); the lab used P with K_p = 1 and a ±0.1 mm threshold."""
 
     type: Literal["P", "PI", "PD", "PID"] = "P"
-    kp_per_mm: NonNegative = 1.0
-    ki_per_mm_s: NonNegative = 0.0
-    kd_s_per_mm: NonNegative = 0.0
-    threshold_mm: NonNegative = 0.1
+    kp_per_mm: ControlGain = 1.0
+    ki_per_mm_s: ControlGain = 0.0
+    kd_s_per_mm: ControlGain = 0.0
+    threshold_mm: Annotated[float, Field(ge=0, le=10)] = 0.1
     max_tilt_deg: Annotated[float, Field(gt=0, lt=90)] = 10.0  # a 5.5 mm swimmer in 3 mm
-    axial_gain_per_mm: NonNegative = 2.0  # full rising/sinking rate at 0.5 mm axial error
+    axial_gain_per_mm: ControlGain = 2.0  # full rising/sinking rate at 0.5 mm axial error
 
     @property
     def uses_integral(self) -> bool:
@@ -190,16 +201,25 @@ class ControlConfig(Model):
         return "D" in self.type
 
 
+AxisPx = Annotated[float, Field(ge=0, le=10_000)]
+
+
 class VisionConfig(Model):
     """The position-estimation pipeline (`app.loop.vision`); the regions are the camera's."""
 
-    smoothing_px: NonNegative = 0.0  # Gaussian σ before Canny; 0: Canny's Sobel alone (fast)
-    canny_low: NonNegative = 40.0
-    canny_high: NonNegative = 120.0
-    minor_axis_px: tuple[NonNegative, NonNegative] = (15.0, 60.0)
-    major_axis_px: tuple[NonNegative, NonNegative] = (120.0, 260.0)
-    ref_area_px: Positive = 3900.0  # the simulated printed swimmer; the lab's was 7200
-    max_x_disagreement_mm: Positive = 0.5
+    # Gaussian σ before Canny; 0: Canny's Sobel alone (fast). Beyond 10 px the swimmer (15–60 px
+    # wide) is blurred away, and the kernel's cost grows with σ.
+    smoothing_px: Annotated[float, Field(ge=0, le=10)] = 0.0
+    canny_low: Annotated[float, Field(ge=0, le=1500)] = (
+        40.0  # grey levels per pixel: a 3×3 Sobel of 8 bits ≤ 1442
+    )
+    canny_high: Annotated[float, Field(ge=0, le=1500)] = 120.0
+    minor_axis_px: tuple[AxisPx, AxisPx] = (15.0, 60.0)
+    major_axis_px: tuple[AxisPx, AxisPx] = (120.0, 260.0)
+    ref_area_px: Annotated[float, Field(gt=0, le=1e7)] = (
+        3900.0  # the simulated printed swimmer; the lab's was 7200
+    )
+    max_x_disagreement_mm: Annotated[float, Field(gt=0, le=100)] = 0.5
 
     @model_validator(mode="after")
     def _ranges(self) -> VisionConfig:
@@ -212,23 +232,29 @@ class VisionConfig(Model):
         return self
 
 
+CarrierHz = Annotated[float, Field(gt=0, le=20e6)]  # the 33220A's sine range
+GeneratorVpp = Annotated[float, Field(gt=0, le=10)]  # its maximum into 50 Ω
+
+
 class BurstConfig(Model):
-    cycles: Annotated[int, Field(gt=0)]
-    rate_hz: Positive
+    cycles: Annotated[int, Field(gt=0, le=50_000)]  # the 33220A's burst count
+    rate_hz: Annotated[float, Field(gt=0, le=500e3)]  # its burst period ≥ 2 µs
 
 
 class AcousticConfig(Model):
     """The transducer's waveform for ACOUSTIC, as the generator is set (before the RF amplifier)."""
 
-    frequency_hz: Positive = 3.5e6
-    amplitude_vpp: Positive = 0.1
+    frequency_hz: CarrierHz = 3.5e6
+    amplitude_vpp: GeneratorVpp = 0.1
     burst: BurstConfig | None = BurstConfig(cycles=5, rate_hz=5e3)
 
 
 class EngineConfig(Model):
-    lost_tracking_grace_s: NonNegative = 0.5
-    acquire_s: NonNegative = 5.0  # entering a steering mode: time to the first fix (hover field on)
-    reached_updates: Annotated[int, Field(gt=0)] = 5  # the lab waited 5 iterations
+    lost_tracking_grace_s: Annotated[float, Field(ge=0, le=60)] = 0.5
+    acquire_s: Annotated[float, Field(ge=0, le=600)] = (
+        5.0  # entering a steering mode: time to the first fix (hover field on)
+    )
+    reached_updates: Annotated[int, Field(gt=0, le=10_000)] = 5  # the lab waited 5 iterations
 
 
 class TokenConfig(Model):

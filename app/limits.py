@@ -17,13 +17,31 @@ RF amplifier's input sees as well) within the amplifier's maximum input; the tra
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import astuple, dataclass
 
 import numpy as np
 
 from drivers.base import TAU, CoilOutput, CoilWaveform, FunctionGenerator, GeneratorSettings
 
 FIELD_SAMPLES = 720  # per period, to find the largest |B| of a waveform
+
+
+class NonFiniteValueError(ValueError):
+    """A setting that is NaN or infinite (or too large to compute with); nothing was written.
+    `x > limit` is false for NaN, so the guard checks finiteness first, whatever the caller did."""
+
+    def __init__(self, name: str, value: float) -> None:
+        super().__init__(f"{name}: {value!r} is not a finite number")
+        self.name = name
+
+
+def _finite(name: str, *values: float) -> None:
+    for value in values:
+        try:
+            if not math.isfinite(value):
+                raise NonFiniteValueError(name, value)
+        except OverflowError:  # an int too large for a float
+            raise NonFiniteValueError(name, float("inf")) from None
 
 
 class LimitViolationError(ValueError):
@@ -45,7 +63,13 @@ class CoilLimits:
     tesla_per_a: tuple[float, float, float]  # each pair's centre gain
     field_max_t: float
 
+    def __post_init__(self) -> None:
+        _finite("coil limits", self.daq_range_v, self.field_max_t, *self.current_limit_a)
+        _finite("coil gains", *self.amplifier_a_per_v, *self.tesla_per_a)
+
     def check(self, waveform: CoilWaveform) -> None:
+        for name, axis in zip("xyz", waveform.axes, strict=True):
+            _finite(f"{name} coil waveform", *astuple(axis))
         for name, axis, gain, limit in zip(
             "xyz", waveform.axes, self.amplifier_a_per_v, self.current_limit_a, strict=True
         ):
@@ -109,8 +133,18 @@ class GeneratorLimits:
         power = v_rms**2 / self.impedance_ohm * settings.duty
         return TransducerDrive(generator_vpp, transducer_vpp, settings.duty, power)
 
+    def __post_init__(self) -> None:
+        _finite("transducer limits", self.rf_max_input_vpp, self.rf_gain_db, self.power_max_w)
+        _finite("transducer limits", self.transducer_max_vpp, self.impedance_ohm)
+        _finite("transducer band", *self.transducer_band_hz)
+
     def check(self, settings: GeneratorSettings) -> TransducerDrive:
+        _finite("generator waveform", settings.frequency_hz, settings.amplitude_vpp)
+        _finite("generator offset", settings.offset_v)
+        if settings.burst is not None:
+            _finite("burst", settings.burst.cycles, settings.burst.rate_hz)
         drive = self.drive(settings)
+        _finite("transducer drive", *astuple(drive))
         if drive.generator_vpp > self.rf_max_input_vpp:
             raise LimitViolationError(
                 "RF amplifier input", drive.generator_vpp, self.rf_max_input_vpp, "Vpp"

@@ -2,6 +2,7 @@
 instrument is checked against quantities computed here, from what the instrument holds."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -9,7 +10,12 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from app.config import RigConfig
-from app.limits import GuardedCoilOutput, GuardedFunctionGenerator, LimitViolationError
+from app.limits import (
+    GuardedCoilOutput,
+    GuardedFunctionGenerator,
+    LimitViolationError,
+    NonFiniteValueError,
+)
 from app.rig import coil_limits, generator_limits, twin_config
 from drivers.agilent33220a import Agilent33220A
 from drivers.base import AxisSine, BurstSettings, CoilWaveform, GeneratorSettings, InstrumentError
@@ -144,3 +150,46 @@ def test_the_v384_burst_drive_and_a_refusal():
         GENERATOR.check(GeneratorSettings(3.5e6, 0.2, output_on=True))  # continuous: 1.6 W
     with pytest.raises(ValueError, match="outside 2e\\+06–5e\\+06 Hz"):
         GENERATOR.check(GeneratorSettings(10e6, 0.01))
+
+
+NOT_FINITE = st.sampled_from([math.nan, math.inf, -math.inf])
+
+
+@given(
+    field=st.sampled_from(["amplitude_v", "frequency_hz", "phase_rad", "offset_v"]),
+    axis_index=st.integers(0, 2),
+    bad=NOT_FINITE,
+)
+def test_the_guard_refuses_a_non_finite_coil_value_on_its_own(field, axis_index, bad):
+    twin = Twin(twin_config(CONFIG))
+    inner = SimulatedCoilOutput(twin)
+    inner.start()
+    axes = [AxisSine(1.0, 10.0, 0.0, 0.0) for _ in range(3)]
+    axes[axis_index] = AxisSine(**{**AxisSine(1.0, 10.0, 0.0, 0.0).__dict__, field: bad})
+    with pytest.raises(NonFiniteValueError, match="not a finite number"):
+        GuardedCoilOutput(inner, COILS).apply(CoilWaveform(*axes))
+    assert inner.waveform == CoilWaveform()  # nothing was written
+
+
+@given(
+    field=st.sampled_from(["frequency_hz", "amplitude_vpp", "offset_v", "rate_hz", "cycles"]),
+    bad=st.one_of(NOT_FINITE, st.just(10**400)),
+)
+def test_the_guard_refuses_a_non_finite_generator_value_on_its_own(generator, field, bad):
+    simulated, guarded = generator
+    burst = BurstSettings(10**400 if field == "cycles" else 5, bad if field == "rate_hz" else 5e3)
+    values = {"frequency_hz": 3.5e6, "amplitude_vpp": 0.1, "offset_v": 0.0}
+    if field in values:
+        values[field] = bad
+    settings = GeneratorSettings(**values, burst=burst, output_on=True)
+    before = simulated.output
+    with pytest.raises(NonFiniteValueError):
+        guarded.apply(settings)
+    assert simulated.output == before  # nothing was written
+
+
+def test_limits_that_are_not_finite_are_no_limits():
+    with pytest.raises(NonFiniteValueError):
+        replace(COILS, field_max_t=math.inf)
+    with pytest.raises(ValueError, match="finite number"):
+        RigConfig.model_validate({"limits": {"field_max_mt": math.inf}})
