@@ -50,7 +50,7 @@ from app.loop.modes import Mode, TransitionRefusedError, next_mode
 from app.loop.telemetry import Event, Message, Snapshot, Vector
 from app.loop.vision import Estimate, VisionSettings, estimate
 from app.rig import Rig, field_synthesis, vision_settings
-from drivers.base import GeneratorSettings, InstrumentError
+from drivers.base import Frame, GeneratorSettings, InstrumentError
 
 log = logging.getLogger(__name__)
 MM = 1e-3
@@ -83,6 +83,9 @@ class Engine:
         self._transducer: GeneratorSettings | None = None
         self._steering = self._new_steering()
         self.last: Snapshot | None = None
+        self._latest: Frame | None = None  # the last frame grabbed, to prove vision settings on
+        self._good_config = config  # the settings the last whole step ran with
+        self._failures, self._logged_at = 0, -math.inf  # failed steps, for a bounded log
         self._check_limits(config)  # a configuration beyond the limits does not start
 
     def _check_limits(self, config: RigConfig) -> FieldSynthesis:
@@ -103,7 +106,8 @@ class Engine:
         self._subscribers = [*self._subscribers, receiver]  # a new list: safe while publishing
 
     def unsubscribe(self, receiver: Callable[[Message], None]) -> None:
-        self._subscribers = [r for r in self._subscribers if r is not receiver]
+        # ==, not is: a bound method is a new object each time it is looked up
+        self._subscribers = [r for r in self._subscribers if r != receiver]
 
     def run(self) -> None:
         """Step until `shutdown()`; then outputs zero and off."""
@@ -112,11 +116,24 @@ class Engine:
                 try:
                     self.step()
                 except Exception as error:  # a bug must not leave the outputs on
-                    log.exception("engine step failed")
-                    self._enter_fault(f"internal error: {error!r}")
+                    self._step_failed(error)
+                    self._apply_commands()
+                    time.sleep(self._period_s)  # a failing step must not spin the CPU
         finally:
             self._safe_outputs()
             self._event("shutdown", transducer="off", coils="zero")
+
+    def _step_failed(self, error: Exception) -> None:
+        """A step raised (a bug, a setting that breaks the loop): FAULT, with the settings of
+        the last step that ran whole; the log says so once a second at most, with the count."""
+        self._failures += 1
+        if time.monotonic() - self._logged_at >= 1.0:
+            log.error("engine step failed (%d since the last report): %r", self._failures, error)
+            self._failures, self._logged_at = 0, time.monotonic()
+        if self._config is not self._good_config:
+            self._use(self._good_config)
+            self._event("setting_restored", reason=f"{error!r}")
+        self._enter_fault(f"internal error: {error!r}")
 
     def shutdown(self) -> None:
         self._stop.set()
@@ -140,14 +157,25 @@ class Engine:
             return self._publish_snapshot(None, None, 0.0, None)
         in_hand = time.perf_counter()
         self.frame, self.time_s = frame.number, frame.timestamp_s
-        seen = estimate(frame, self._vision)
+        self._latest = frame
+        in_force = self._config  # what this step runs with (commands may change it below)
+        try:
+            seen = estimate(frame, self._vision)
+        except Exception as error:  # commands still apply: STOP, ESTOP, RESET always work
+            self._step_failed(error)
+            self._apply_commands()
+            return self._publish_snapshot(None, None, 0.0, frame.image)
         self._apply_commands()
         error_mm: Vector | None = None
         try:
             error_mm = self._control(seen)
         except (InstrumentError, LimitViolationError) as error:
             self._enter_fault(f"{type(error).__name__}: {error}")
-        return self._publish_snapshot(seen, error_mm, time.perf_counter() - in_hand, frame.image)
+        snapshot = self._publish_snapshot(
+            seen, error_mm, time.perf_counter() - in_hand, frame.image
+        )
+        self._good_config = in_force  # a whole step ran with these settings
+        return snapshot
 
     def _control(self, seen: Estimate) -> Vector | None:
         if self.mode not in STEERING_MODES:
@@ -281,22 +309,34 @@ class Engine:
             )
 
     def _configure(self, command: Configure) -> None:
-        """Check every new setting against the limits first; apply all or none."""
-        config = self._config
+        """Check every new setting against the limits first, and prove new vision settings on
+        the latest frame; apply all or none."""
         changes: dict[str, Any] = {
             name: value
             for name in ("drive", "control", "vision", "acoustic")
             if (value := getattr(command, name)) is not None
         }
-        candidate = config.model_copy(update=changes)
-        self._synthesis = self._check_limits(candidate)
-        self._config = candidate
-        self._vision = vision_settings(candidate)
-        if "control" in changes or "drive" in changes:
-            self._steering = self._new_steering()
+        candidate = self._config.model_copy(update=changes)
+        self._check_limits(candidate)
+        if "vision" in changes and self._latest is not None:
+            try:
+                estimate(self._latest, vision_settings(candidate))
+            except Exception as error:  # whatever the failure, the setting is refused
+                raise ValueError(f"the vision settings fail on the latest frame: {error}") from None
+        self._use(candidate)
         self._event("setting", **{name: value.model_dump() for name, value in changes.items()})
         if self.mode == Mode.ACOUSTIC and "acoustic" in changes:
             self._switch_transducer_on()
+
+    def _use(self, config: RigConfig) -> None:
+        """Settings in force from now (already checked)."""
+        old = self._config
+        steering_changed = (config.control, config.drive) != (old.control, old.drive)
+        self._synthesis = field_synthesis(config)
+        self._vision = vision_settings(config)
+        self._config = config
+        if steering_changed:
+            self._steering = self._new_steering()
 
     @staticmethod
     def _worst_field(config: RigConfig) -> FieldCommand:

@@ -171,3 +171,58 @@ def test_a_swimmer_never_found_faults_after_the_acquisition_time():
     faulted = next(s for s in snapshots if s.mode == Mode.FAULT)
     assert "found no swimmer in 1" in faulted.fault
     assert faulted.time_s - first.time_s == pytest.approx(1.0, abs=0.1)
+
+
+def fails_with(smoothing_px: float):
+    """The real vision, except that it raises under one setting (a setting that breaks it)."""
+    from app.loop import vision
+
+    def estimate(frame, settings):
+        if settings.pipeline.smoothing_px == smoothing_px:
+            raise RuntimeError("the pipeline broke")
+        return vision.estimate(frame, settings)
+
+    return estimate
+
+
+def test_a_vision_setting_is_proven_on_the_latest_frame_before_it_is_taken(engine, monkeypatch):
+    monkeypatch.setattr("app.loop.engine.estimate", fails_with(7.0))
+    engine.step()
+    before = engine.config.vision
+    broken = before.model_copy(update={"smoothing_px": 7.0})
+    future = engine.submit(Configure(vision=broken))
+    engine.step()
+    with pytest.raises(ValueError, match="fail on the latest frame"):
+        future.result(timeout=0)
+    assert engine.config.vision == before
+    assert engine.step().mode == Mode.IDLE  # and the loop goes on
+
+
+def test_a_setting_that_breaks_the_next_steps_is_rolled_back_into_a_fault(engine, monkeypatch):
+    from app.loop import vision
+
+    engine.submit(Start())
+    engine.step()
+    proven_on = engine.frame + 1  # the next step's frame: the new setting is proven on it
+
+    def estimate(frame, settings):  # the setting works on that frame, then breaks the pipeline
+        if settings.pipeline.smoothing_px == 1.0 and frame.number > proven_on:
+            raise RuntimeError("the pipeline broke")
+        return vision.estimate(frame, settings)
+
+    monkeypatch.setattr("app.loop.engine.estimate", estimate)
+    good = engine.config.vision
+    events = record(engine)
+    taken = engine.submit(Configure(vision=good.model_copy(update={"smoothing_px": 1.0})))
+    engine.step()
+    assert taken.result(timeout=0) == Mode.START
+    stop = engine.submit(Stop())
+    assert engine.step().mode == Mode.FAULT  # the step fails: FAULT, outputs off
+    assert stop.result(timeout=0) == Mode.FAULT  # the command applied all the same
+    assert "internal error" in engine.fault
+    assert engine.config.vision == good  # the last good settings are back
+    assert any(e.kind == "setting_restored" for e in events)
+    reset = engine.submit(Reset())
+    assert engine.step().mode == Mode.IDLE
+    assert reset.result(timeout=0) == Mode.IDLE
+    assert engine.rig.coils.waveform.is_zero
