@@ -54,3 +54,9 @@ def stop_server(server: subprocess.Popen) -> int:
         except subprocess.TimeoutExpired:
             server.kill()
     return server.wait(timeout=30)
+
+
+def kill_9(server: subprocess.Popen) -> None:
+    """As an OOM kill or a power cut would: no shutdown of any kind."""
+    server.send_signal(signal.SIGKILL)
+    server.wait(timeout=30)

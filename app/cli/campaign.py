@@ -93,7 +93,11 @@ def run(args: argparse.Namespace) -> int:
 def submit_campaign(args: argparse.Namespace) -> int:
     campaign = load_campaign(args.file)
     with Client(args.server, token=args.token) as lab:
-        campaign_id = lab.submit_campaign(campaign)
+        lab.take_lock(holder="campaign submit")  # queueing is control: it needs the lock
+        try:
+            campaign_id = lab.submit_campaign(campaign)
+        finally:
+            lab.release_lock()
         if not args.wait:
             print_json({"id": campaign_id, "status": "queued"})
             return 0

@@ -32,7 +32,14 @@ from typing import Annotated, Any, Literal, Protocol
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from app.config import AcousticConfig, BurstConfig, NonNegative, Positive
+from app.config import (
+    AcousticConfig,
+    BurstConfig,
+    CarrierHz,
+    FieldMt,
+    GeneratorVpp,
+    RateHz,
+)
 from app.loop.commands import AcousticOff, AcousticOn, Command, Configure, Initialize, Start, Stop
 from app.loop.control import FixedTarget
 from app.loop.engine import Engine
@@ -40,43 +47,47 @@ from app.loop.modes import Mode, TransitionRefusedError
 from app.loop.telemetry import Message, Snapshot
 from drivers.base import InstrumentError
 
+MAX_PLANNED_STEPS = 10_000  # steps × repeats × sweep values
+DurationS = Annotated[float, Field(ge=0, le=86_400)]  # a step lasts a day at most
+TimeoutS = Annotated[float, Field(gt=0, le=3_600)]
+
 
 class Step(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class InitializeStep(Step):
     action: Literal["initialize"]
     target_mm: tuple[float, float, float]
-    threshold_mm: Positive = 0.1
-    timeout_s: Positive = 60.0
+    threshold_mm: Annotated[float, Field(gt=0, le=10)] = 0.1
+    timeout_s: TimeoutS = 60.0
 
 
 class HoverStep(Step):
     action: Literal["hover"]
-    duration_s: NonNegative
+    duration_s: DurationS
 
 
 class AcousticStep(Step):
     action: Literal["acoustic"]
-    duration_s: NonNegative
-    frequency_hz: Positive
-    amplitude_vpp: Positive
+    duration_s: DurationS
+    frequency_hz: CarrierHz
+    amplitude_vpp: GeneratorVpp
     burst: BurstConfig | None = None
 
 
 class SetCoilsStep(Step):
     action: Literal["set_coils"]
-    field_mt: Positive | None = None
+    field_mt: FieldMt | None = None
     direction: Literal["pusher", "puller"] | None = None
-    f_down_hz: NonNegative | None = None
-    f_hover_hz: NonNegative | None = None
-    f_up_hz: NonNegative | None = None
+    f_down_hz: RateHz | None = None
+    f_hover_hz: RateHz | None = None
+    f_up_hz: RateHz | None = None
 
 
 class WaitStep(Step):
     action: Literal["wait"]
-    duration_s: NonNegative
+    duration_s: DurationS
 
 
 class StopStep(Step):
@@ -90,20 +101,27 @@ AnyStep = Annotated[
 
 
 class Sweep(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
     parameter: str
-    values: list[Any] = Field(min_length=1)
+    values: list[Any] = Field(min_length=1, max_length=1_000)
 
 
 class Campaign(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
     name: str = "campaign"
-    steps: list[AnyStep] = Field(min_length=1)
-    repeats: Annotated[int, Field(ge=1)] = 1
+    steps: list[AnyStep] = Field(min_length=1, max_length=MAX_PLANNED_STEPS)
+    repeats: Annotated[int, Field(ge=1, le=1_000)] = 1
     sweep: Sweep | None = None
 
     @model_validator(mode="after")
     def _sweep_names_a_step_field(self) -> Campaign:
+        values = 1 if self.sweep is None else len(self.sweep.values)
+        planned = len(self.steps) * self.repeats * values
+        if planned > MAX_PLANNED_STEPS:
+            raise ValueError(
+                f"{len(self.steps)} steps × {self.repeats} repeats × {values} sweep values = "
+                f"{planned} steps to run; at most {MAX_PLANNED_STEPS}"
+            )
         if self.sweep is not None:
             name = self.sweep.parameter
             if not any(name in type(step).model_fields and name != "action" for step in self.steps):
@@ -152,8 +170,12 @@ def parse_campaign(
         data = tomllib.loads(text) if kind == "toml" else json.loads(text)
     except (tomllib.TOMLDecodeError, json.JSONDecodeError) as error:
         raise ValueError(f"{source} is not valid {kind.upper()}: {error}") from None
+    except RecursionError:
+        raise ValueError(f"{source} nests too deeply to be a campaign") from None
     try:
         return Campaign.model_validate(data)
+    except RecursionError:
+        raise ValueError(f"{source} nests too deeply to be a campaign") from None
     except ValidationError as error:
         problems = "; ".join(
             f"{'.'.join(str(p) for p in e['loc']) or 'campaign'}: {e['msg']}"

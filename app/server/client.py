@@ -84,7 +84,9 @@ class Client:
     # --- campaigns ----------------------------------------------------------------------------
 
     def submit_campaign(self, campaign: Campaign) -> str:
-        reply = self._call("POST", "/campaigns", json=campaign.model_dump(mode="json"))
+        """Queue a campaign (a control call: this client must hold the lock)."""
+        body = campaign.model_dump(mode="json")
+        reply = self._call("POST", "/campaigns", json=body, headers=self._lock_headers())
         return str(reply["id"])
 
     def campaign(self, campaign_id: str) -> dict[str, Any]:
@@ -107,7 +109,7 @@ class Client:
             time.sleep(poll_s)
 
     def campaign_action(self, campaign_id: str, action: str) -> None:
-        self._call("POST", f"/campaigns/{campaign_id}/{action}")
+        self._call("POST", f"/campaigns/{campaign_id}/{action}", headers=self._lock_headers())
 
     # --- control ------------------------------------------------------------------------------
 
@@ -115,8 +117,15 @@ class Client:
         reply = self._call("POST", "/lock", json={"force": force, "holder": holder})
         self._lock_key = str(reply["key"])
 
+    def release_lock(self) -> None:
+        if self._lock_key is not None:
+            self._call("DELETE", "/lock", headers=self._lock_headers())
+            self._lock_key = None
+
+    def _lock_headers(self) -> dict[str, str]:
+        return {"X-Helixlab-Lock": self._lock_key} if self._lock_key else {}
+
     def control(self, path: str, body: dict[str, Any] | None = None) -> dict[str, Any]:
         """A control call (`/initialize`, `/start`, …) with the lock this client holds."""
-        headers = {"X-Helixlab-Lock": self._lock_key} if self._lock_key else {}
-        result: dict[str, Any] = self._call("POST", path, json=body, headers=headers)
+        result: dict[str, Any] = self._call("POST", path, json=body, headers=self._lock_headers())
         return result

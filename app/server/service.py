@@ -40,8 +40,9 @@ log = logging.getLogger(__name__)
 @dataclass
 class Lock:
     key: str
-    holder: str
+    holder: str  # the name the holder gave (shown)
     since_s: float
+    by: str  # who took it, by their token's identity (recorded)
 
 
 class OperatorLock:
@@ -55,13 +56,13 @@ class OperatorLock:
     def held(self) -> Lock | None:
         return self._held
 
-    def take(self, holder: str, force: bool) -> tuple[Lock, Lock | None]:
+    def take(self, holder: str, by: str, force: bool) -> tuple[Lock, Lock | None]:
         """The new lock, and the one it displaced (taking a held lock needs `force`)."""
         with self._mutex:
             previous = self._held
             if previous is not None and not force:
                 raise PermissionError(f"the lock is held by {previous.holder or 'another client'}")
-            self._held = Lock(secrets.token_urlsafe(24), holder, time.time())
+            self._held = Lock(secrets.token_urlsafe(24), holder, time.time(), by)
             return self._held, previous
 
     def release(self, key: str | None) -> None:
@@ -134,10 +135,14 @@ class Hub:
 
 class CampaignQueue:
     """Runs queued campaigns one after another in a worker thread; the queue is the catalog's,
-    so it survives restarts."""
+    so it survives restarts — paused: after a restart nothing starts without an operator."""
+
+    MAX_WAITING = 20  # queued or paused
 
     def __init__(self, catalog: Catalog, engine: Engine, recorder: Recorder) -> None:
         self.catalog = catalog
+        for record in catalog.campaigns("queued"):
+            catalog.update_campaign(record["id"], status="paused")
         self.engine = engine
         self.recorder = recorder
         self.active_id: str | None = None
@@ -150,6 +155,12 @@ class CampaignQueue:
         self._thread.start()
 
     def submit(self, campaign: Campaign) -> str:
+        """Its id; OverflowError when MAX_WAITING campaigns already wait."""
+        waiting = len(self.catalog.campaigns("queued")) + len(self.catalog.campaigns("paused"))
+        if waiting >= self.MAX_WAITING:
+            raise OverflowError(
+                f"the campaign queue is full ({waiting} waiting); clear it or wait for them"
+            )
         campaign_id = "c-" + secrets.token_hex(4)
         spec = campaign.model_dump(mode="json")
         self.catalog.add_campaign(campaign_id, campaign.name, spec, len(campaign.expanded()))
@@ -180,6 +191,14 @@ class CampaignQueue:
             self._control.aborted.set()
         elif record["status"] in ("queued", "paused"):
             self.catalog.update_campaign(campaign_id, status="aborted")
+
+    def clear(self) -> int:
+        """Abort every waiting campaign (queued or paused, not the running one); how many."""
+        waiting = self.catalog.campaigns("queued") + self.catalog.campaigns("paused")
+        for record in waiting:
+            if record["id"] != self.active_id:
+                self.catalog.update_campaign(record["id"], status="aborted")
+        return len([r for r in waiting if r["id"] != self.active_id])
 
     def abort_active(self) -> None:
         if self.active_id is not None:

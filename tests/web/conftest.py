@@ -6,6 +6,7 @@ aborted and collected, and so is every console error; both lists must be empty a
 Screenshots go to `.artifacts/panel/` for a person to look at.
 """
 
+import contextlib
 import os
 import re
 from collections.abc import Iterator
@@ -15,6 +16,7 @@ from urllib.parse import urlparse
 import httpx
 import pytest
 from playwright.sync_api import Browser, ConsoleMessage, Page, Route, sync_playwright
+from playwright.sync_api import Error as PlaywrightError
 
 from app.bench_panel import CHROMIUM, launch
 from tests.servers import free_port, start_server, stop_server
@@ -93,8 +95,11 @@ class Panels:
         return page
 
     def close(self) -> None:
+        """Close every page (before its server stops: a page left open reconnects, and says so
+        in its console)."""
         for context, _ in self.opened:
-            context.close()
+            with contextlib.suppress(PlaywrightError):  # closed already
+                context.close()
 
 
 @pytest.fixture

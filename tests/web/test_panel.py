@@ -189,6 +189,8 @@ duration_s = 60
 def test_a_campaign_from_the_panel_runs_pauses_resumes_and_aborts(panels, rig, api):
     page = panels.open(rig)
     page.get_by_role("link", name="Campaigns").click()
+    expect(page.get_by_test_id("campaign-submit").locator("textarea")).to_be_disabled()
+    button(page, "Take lock").click()  # queueing is control
     form = page.get_by_test_id("campaign-submit")
     form.locator("textarea").fill("steps = [ { action = 'levitate' } ]")
     form.get_by_role("button", name="Submit").click()

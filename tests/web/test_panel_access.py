@@ -48,6 +48,7 @@ def test_the_panel_goes_stale_when_the_server_dies_and_recovers_by_itself(panels
         assert sockets["most"] == 1  # never two telemetry sockets at once
         assert sockets["open"] == 1
     finally:
+        panels.close()
         stop_server(server)
 
 
@@ -83,6 +84,7 @@ def test_with_tokens_the_panel_asks_once_and_an_observer_only_watches(panels, tm
         expect(operator.get_by_test_id("lock")).to_contain_text("you")
         expect(observer.get_by_test_id("lock")).to_contain_text("lock: panel")
     finally:
+        panels.close()
         stop_server(server)
 
 

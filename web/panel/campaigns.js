@@ -48,7 +48,8 @@ function outcomes(results) {
 
 export function CampaignsPage() {
   const [campaigns, setCampaigns] = useState(null);
-  const operator = useStore((s) => Boolean(s.server && s.server.caller.role === "operator"));
+  // queueing and steering campaigns is control: the lock holder's
+  const operator = useStore((s) => Boolean(s.server && s.server.lock && s.server.lock.yours));
   const load = () => call("GET", "/campaigns").then(setCampaigns, (error) => notify(error.message));
   useEffect(() => {
     load();
@@ -60,11 +61,17 @@ export function CampaignsPage() {
     await act("POST", `/campaigns/${id}/${action}`);
     load();
   };
+  const clear = async () => {
+    if (!confirm("Abort every campaign still waiting in the queue?")) return;
+    await act("DELETE", "/campaigns");
+    load();
+  };
   const queue = (campaigns || []).filter((c) => ACTIVE.includes(c.status));
   const history = (campaigns || []).filter((c) => !ACTIVE.includes(c.status));
   return html`<div class="campaigns">
+    ${!operator && html`<p class="readonly">read-only: take the lock to submit or steer campaigns</p>`}
     <${Submit} can=${operator} onSubmitted=${load} />
-    <section><h2>Queue</h2>
+    <section><h2>Queue <button disabled=${!operator || !queue.length} onClick=${clear}>Clear queue…</button></h2>
       ${queue.length ? html`<table data-testid="campaign-queue">
         <thead><tr><th>campaign</th><th>name</th><th>status</th><th>progress</th><th>now</th><th>elapsed</th><th></th></tr></thead>
         <tbody>${queue.map((c) => html`<tr data-campaign=${c.id}>

@@ -9,7 +9,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Depends, HTTPException, Request, Response, status
+from fastapi import APIRouter, Body, Depends, HTTPException, Request, Response, status
 from fastapi.responses import FileResponse
 from pydantic import BaseModel
 
@@ -129,7 +129,7 @@ def _lock(service: Service, request: Request) -> LockState | None:
     if held is None:
         return None
     yours = service.lock.holds(lock_key(request))
-    return LockState(holder=held.holder, since_s=held.since_s, yours=yours)
+    return LockState(holder=held.holder, since_s=held.since_s, by=held.by, yours=yours)
 
 
 @router.get("/state")
@@ -299,14 +299,18 @@ async def record(service: ServiceDep, _: Controller) -> StatusReply:
 
 @router.post("/lock", responses={409: {}})
 async def take_lock(
-    body: LockRequest, response: Response, service: ServiceDep, caller: Operator
+    response: Response,
+    service: ServiceDep,
+    caller: Operator,
+    body: Annotated[LockRequest | None, Body()] = None,
 ) -> LockReply:
+    body = body or LockRequest()
     try:
-        lock, displaced = service.lock.take(body.holder or caller.name, body.force)
+        lock, displaced = service.lock.take(body.holder or caller.name, caller.name, body.force)
     except PermissionError as error:
         raise HTTPException(status.HTTP_409_CONFLICT, str(error)) from None
     if displaced is not None:
-        service.note("lock_forced", holder=lock.holder, displaced=displaced.holder)
+        service.note("lock_forced", holder=lock.holder, by=lock.by, displaced=displaced.holder)
     response.set_cookie(LOCK_COOKIE, lock.key, httponly=True, samesite="strict")
     return LockReply(key=lock.key, holder=lock.holder, since_s=lock.since_s)
 
@@ -355,7 +359,10 @@ async def run(run_id: str, service: ServiceDep, _: Observer) -> RunReply:
 @router.get("/runs/{run_id}/files/{name:path}")
 async def run_file(run_id: str, name: str, service: ServiceDep, _: Observer) -> FileResponse:
     root = _run_directory(service, run_id)[1].resolve()
-    path = (root / name).resolve()
+    try:
+        path = (root / name).resolve()
+    except (ValueError, OSError):  # a NUL in the name, a name too long
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"run {run_id} has no such file") from None
     if not path.is_relative_to(root) or not path.is_file():
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"run {run_id} has no file {name!r}")
     return FileResponse(path)
@@ -382,24 +389,38 @@ def _campaign_reply(service: Service, record: dict[str, Any]) -> CampaignReply:
     )
 
 
-@router.post("/campaigns", status_code=status.HTTP_201_CREATED)
+def _queue(service: Service, campaign: Campaign) -> CampaignSubmitted:
+    try:
+        return CampaignSubmitted(id=service.campaigns.submit(campaign), status="queued")
+    except OverflowError as error:
+        raise HTTPException(status.HTTP_409_CONFLICT, str(error)) from None
+
+
+@router.post("/campaigns", status_code=status.HTTP_201_CREATED, responses={409: {}})
 async def submit_campaign(
-    campaign: Campaign, service: ServiceDep, _: Operator
+    campaign: Campaign, service: ServiceDep, _: Controller
 ) -> CampaignSubmitted:
     """Queue a campaign (the campaign file's format); it runs when those before it are done."""
-    return CampaignSubmitted(id=service.campaigns.submit(campaign), status="queued")
+    return _queue(service, campaign)
 
 
-@router.post("/campaigns/text", status_code=status.HTTP_201_CREATED, responses={422: {}})
+@router.delete("/campaigns")
+async def clear_campaigns(service: ServiceDep, _: Controller) -> StatusReply:
+    """Abort every campaign still waiting (queued or paused); the running one goes on."""
+    cleared = service.campaigns.clear()
+    return StatusReply(status=f"cleared {cleared}")
+
+
+@router.post("/campaigns/text", status_code=status.HTTP_201_CREATED, responses={409: {}, 422: {}})
 async def submit_campaign_text(
-    body: CampaignText, service: ServiceDep, _: Operator
+    body: CampaignText, service: ServiceDep, _: Controller
 ) -> CampaignSubmitted:
     """Queue a campaign from a file's text (TOML or JSON), as the panel uploads it."""
     try:
         campaign = parse_campaign(body.text, body.format)
     except ValueError as error:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(error)) from None
-    return CampaignSubmitted(id=service.campaigns.submit(campaign), status="queued")
+    return _queue(service, campaign)
 
 
 @router.get("/campaigns")
@@ -417,7 +438,10 @@ async def campaign(campaign_id: str, service: ServiceDep, _: Observer) -> Campai
 
 @router.post("/campaigns/{campaign_id}/{action}")
 async def campaign_action(
-    campaign_id: str, action: Literal["pause", "resume", "abort"], service: ServiceDep, _: Operator
+    campaign_id: str,
+    action: Literal["pause", "resume", "abort"],
+    service: ServiceDep,
+    _: Controller,
 ) -> CampaignSubmitted:
     act = {
         "pause": service.campaigns.pause,

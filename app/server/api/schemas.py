@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 
 from app.limits import LimitViolationError
 from app.loop.modes import allowed
@@ -16,14 +16,15 @@ class ModeReply(BaseModel):
 
 
 class InitializeRequest(BaseModel):
-    target_mm: tuple[float, float, float]
-    threshold_mm: float = Field(0.1, gt=0)
-    timeout_s: float = Field(60.0, gt=0)
+    model_config = ConfigDict(allow_inf_nan=False)
+    target_mm: tuple[float, float, float]  # also checked against the channel and the view
+    threshold_mm: float = Field(0.1, gt=0, le=10)
+    timeout_s: float = Field(60.0, gt=0, le=3_600)
 
 
 class LockRequest(BaseModel):
     force: bool = False
-    holder: str = ""
+    holder: str = Field(default="", max_length=64, pattern=r"^[\w .@()-]*$")  # shown to all
 
 
 class LockReply(BaseModel):
@@ -128,6 +129,7 @@ class ViewReply(BaseModel):
 class LockState(BaseModel):
     holder: str
     since_s: float  # Unix time
+    by: str  # who took it: the identity of their token
     yours: bool  # the caller presented this lock's key
 
 

@@ -148,6 +148,8 @@ def test_a_campaign_over_http_runs_to_completion(client):
             {"action": "stop"},
         ],
     }
+    assert client.post("/api/v1/campaigns", json=campaign).status_code == 423  # queueing is control
+    locked(client)
     submitted = client.post("/api/v1/campaigns", json=campaign)
     assert submitted.status_code == 201
     campaign_id = submitted.json()["id"]
@@ -208,6 +210,7 @@ def test_openapi_documents_every_route_with_units(client):
 
 
 def test_a_campaign_pauses_at_a_step_boundary_resumes_and_aborts(client):
+    locked(client)
     steps = [{"action": "hover", "duration_s": 0.3}] * 40
     campaign_id = client.post("/api/v1/campaigns", json={"steps": steps}).json()["id"]
     url = f"/api/v1/campaigns/{campaign_id}"
@@ -272,6 +275,7 @@ def test_e_stop_latches_a_fault_naming_who_pressed_it_until_a_reset(client):
 
 
 def test_a_campaign_file_is_queued_from_its_text_or_refused_with_its_problem(client):
+    locked(client)
     text = (Path(__file__).parents[3] / "campaigns" / "acoustic-sweep.toml").read_text()
     queued = client.post("/api/v1/campaigns/text", json={"text": text, "format": "toml"})
     assert queued.status_code == 201

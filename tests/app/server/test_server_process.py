@@ -14,7 +14,7 @@ import pytest
 from app.server.client import Client, ClientError
 from tests.console import HELIXLAB
 from tests.polling import wait_for
-from tests.servers import free_port, start_server
+from tests.servers import free_port, kill_9, start_server
 
 
 def recording_run(api: httpx.Client) -> str:
@@ -37,8 +37,7 @@ def test_kill_9_mid_run_then_restart_marks_it_interrupted_and_keeps_its_files(tm
             run_dir = tmp_path / "runs" / run_id
             wait_for(lambda: len(list((run_dir / "video").glob("*.avi"))) >= 3)
     finally:
-        server.send_signal(signal.SIGKILL)
-        server.wait(timeout=30)
+        kill_9(server)
     server = start_server(tmp_path, port)
     try:
         with httpx.Client(base_url=f"http://127.0.0.1:{port}/api/v1", timeout=10) as api:
@@ -139,3 +138,30 @@ def test_campaign_submit_waits_and_its_run_downloads_and_plays_back(tmp_path, po
     )
     assert unreachable.returncode == 2
     assert "cannot reach" in unreachable.stderr
+
+
+def test_after_a_crash_queued_campaigns_wait_for_an_operator(tmp_path, port):
+    hover = {"steps": [{"action": "hover", "duration_s": 600}]}
+    loud = {"steps": [{"action": "acoustic", "duration_s": 60, "frequency_hz": 3.5e6,
+                       "amplitude_vpp": 0.1}]}  # fmt: skip
+    server = start_server(tmp_path, port)
+    try:
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}/api/v1", timeout=10) as api:
+            lock = {"X-Helixlab-Lock": api.post("/lock").json()["key"]}
+            first = api.post("/campaigns", json=hover, headers=lock).json()["id"]
+            second = api.post("/campaigns", json=loud, headers=lock).json()["id"]
+            wait_for(lambda: api.get("/state").json()["active_campaign"] == first)
+    finally:
+        kill_9(server)
+    server = start_server(tmp_path, port)
+    try:
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}/api/v1", timeout=10) as api:
+            time.sleep(2.0)  # the finding: within 2 s the second campaign was in ACOUSTIC
+            state = api.get("/state").json()
+            statuses = {c["id"]: c["status"] for c in api.get("/campaigns").json()}
+    finally:
+        server.send_signal(signal.SIGTERM)
+        server.wait(timeout=60)
+    assert state["mode"] == "IDLE"
+    assert state["active_campaign"] is None
+    assert statuses == {first: "interrupted", second: "paused"}
