@@ -11,8 +11,9 @@ video, runs); operators also control. Control calls also need the operator lock'
 from __future__ import annotations
 
 import secrets
-from collections.abc import Awaitable, Callable
+from collections.abc import Awaitable, Callable, Mapping, Sequence
 from dataclasses import dataclass
+from urllib.parse import urlsplit
 
 from fastapi import HTTPException, Request, WebSocket, status
 
@@ -84,6 +85,16 @@ def role(needed: Role) -> Callable[[Request], Awaitable[Caller]]:
 
 def lock_key(request: Request) -> str | None:
     return request.headers.get(LOCK_HEADER) or request.cookies.get(LOCK_COOKIE)
+
+
+def same_origin(headers: Mapping[str, str], allowed: Sequence[str]) -> bool:
+    """A browser's request from this server's own pages (or a configured origin): its Origin,
+    if it sent one, names this host. Without this, a page elsewhere could use the cookies
+    (cross-site WebSocket hijacking, forged POSTs). Non-browser clients send no Origin."""
+    origin = headers.get("origin")
+    if origin is None or origin in allowed:
+        return True
+    return urlsplit(origin).netloc == headers.get("host", "")
 
 
 def websocket_caller(websocket: WebSocket) -> Caller | None:

@@ -4,21 +4,37 @@ docs at `/docs`, all served from this process (no page asks any other host for a
 from __future__ import annotations
 
 import asyncio
+import math
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from typing import Any
 
-from fastapi import FastAPI
+from fastapi import FastAPI, Request
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.openapi.docs import get_swagger_ui_html
-from fastapi.responses import HTMLResponse
+from fastapi.responses import HTMLResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from app.server.api import routes, ws
 from app.server.api.access import Access
+from app.server.api.guard import RequestGuard
 from app.server.service import Service
 from app.server.web import web_root
 
 SWAGGER = "/vendor/swagger-ui"
+
+
+def _json_safe(value: Any) -> Any:
+    """`value` with every NaN and infinity as text: JSON has no spelling for them."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    return value
 
 
 def create_app(service: Service, *, close_on_shutdown: bool = True) -> FastAPI:
@@ -40,6 +56,8 @@ def create_app(service: Service, *, close_on_shutdown: bool = True) -> FastAPI:
     )
     app.state.service = service
     app.state.access = Access(service.config.server.tokens)
+    origins = service.config.server.cors_origins
+    app.add_middleware(RequestGuard, access=app.state.access, origins=origins)
     if service.config.server.cors_origins:
         app.add_middleware(
             CORSMiddleware,
@@ -50,6 +68,11 @@ def create_app(service: Service, *, close_on_shutdown: bool = True) -> FastAPI:
         )
     app.include_router(routes.router)
     app.include_router(ws.router)
+
+    @app.exception_handler(RequestValidationError)
+    async def refused(request: Request, error: RequestValidationError) -> JSONResponse:
+        """422 naming each field, its value and the rule, even for a NaN (said as text)."""
+        return JSONResponse({"detail": _json_safe(jsonable_encoder(error.errors()))}, 422)
 
     @app.get("/docs", include_in_schema=False)
     async def docs() -> HTMLResponse:

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from app.loop.telemetry import Snapshot
 from app.loop.vision import VisionSettings
-from app.server.api.access import service_of, websocket_caller
+from app.server.api.access import same_origin, service_of, websocket_caller
 from app.server.api.schemas import event_json, telemetry_json
 from app.server.service import Subscriber
 
@@ -30,6 +30,12 @@ FRAME_NUMBER = struct.Struct(">Q")  # the header of every video message
 
 
 async def _accepted(websocket: WebSocket) -> bool:
+    allowed = service_of(websocket).config.server.cors_origins
+    if not same_origin(websocket.headers, allowed):
+        await websocket.close(
+            code=status.WS_1008_POLICY_VIOLATION, reason="a WebSocket from another site"
+        )
+        return False
     if websocket_caller(websocket) is None:
         await websocket.close(
             code=status.WS_1008_POLICY_VIOLATION, reason="a valid token is needed"

@@ -1,0 +1,96 @@
+"""The door in front of the API: a browser's request from another site is refused (403: the
+cookies must not work for it); on a server with tokens, a request without a valid one is
+refused (401) before its body is read; a body is bounded (413 beyond `max_bytes`) — so nobody
+without a token can make the server read and parse megabytes."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Awaitable, Callable, MutableMapping, Sequence
+from http.cookies import SimpleCookie
+from typing import Any
+
+from app.server.api.access import TOKEN_COOKIE, Access, same_origin
+
+Scope = MutableMapping[str, Any]
+Message = MutableMapping[str, Any]
+Receive = Callable[[], Awaitable[Message]]
+Send = Callable[[Message], Awaitable[None]]
+ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
+
+MAX_BODY_BYTES = 2 * 1024 * 1024  # a campaign file's text is at most 1 MB
+WITH_BODY = {"POST", "PUT", "PATCH", "DELETE"}
+
+
+class RequestGuard:
+    def __init__(
+        self,
+        app: ASGIApp,
+        access: Access,
+        origins: Sequence[str] = (),
+        max_bytes: int = MAX_BODY_BYTES,
+    ) -> None:
+        self.app = app
+        self.access = access
+        self.origins = list(origins)
+        self.max_bytes = max_bytes
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http" or scope["method"] not in WITH_BODY:
+            await self.app(scope, receive, send)
+            return
+        headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]}
+        if not same_origin(headers, self.origins):
+            await _refuse(send, 403, "a request from another site's page")
+            return
+        if not self.access.open and self.access.caller(_token(headers)) is None:
+            await _refuse(send, 401, "a valid token is needed", {"www-authenticate": "Bearer"})
+            return
+        declared = headers.get("content-length", "")
+        if declared.isdigit() and int(declared) > self.max_bytes:
+            await _refuse(send, 413, f"the body is over {self.max_bytes} bytes")
+            return
+        body = bytearray()  # read here, bounded, whatever the length claimed
+        while True:
+            message = await receive()
+            if message["type"] == "http.disconnect":
+                return
+            body += message.get("body", b"")
+            if len(body) > self.max_bytes:
+                await _refuse(send, 413, f"the body is over {self.max_bytes} bytes")
+                return
+            if not message.get("more_body", False):
+                break
+        replayed = False
+
+        async def replay() -> Message:
+            nonlocal replayed
+            if replayed:
+                return await receive()
+            replayed = True
+            return {"type": "http.request", "body": bytes(body), "more_body": False}
+
+        await self.app(scope, replay, send)
+
+
+def _token(headers: dict[str, str]) -> str | None:
+    authorization = headers.get("authorization", "")
+    if authorization.lower().startswith("bearer "):
+        return authorization[7:].strip()
+    cookies = SimpleCookie()
+    try:
+        cookies.load(headers.get("cookie", ""))
+    except Exception:  # a malformed cookie header is no token
+        return None
+    morsel = cookies.get(TOKEN_COOKIE)
+    return None if morsel is None else morsel.value
+
+
+async def _refuse(
+    send: Send, status: int, detail: str, extra: dict[str, str] | None = None
+) -> None:
+    body = json.dumps({"detail": detail}).encode()
+    headers = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]
+    headers += [(k.encode(), v.encode()) for k, v in (extra or {}).items()]
+    await send({"type": "http.response.start", "status": status, "headers": headers})
+    await send({"type": "http.response.body", "body": body})
