@@ -12,6 +12,7 @@ in one message come back on one line, joined by `;`. Errors go to a bounded queu
 from __future__ import annotations
 
 import itertools
+import math
 import re
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -36,6 +37,8 @@ PARAMETER_NOT_ALLOWED = ScpiError(-108, "Parameter not allowed")
 ILLEGAL_PARAMETER = ScpiError(-224, "Illegal parameter value")
 DATA_TYPE_ERROR = ScpiError(-104, "Data type error")
 SUFFIX_ERROR = ScpiError(-131, "Invalid suffix")
+DATA_OUT_OF_RANGE = ScpiError(-222, "Data out of range")
+INPUT_BUFFER_OVERRUN = ScpiError(-363, "Input buffer overrun")
 
 
 class ErrorQueue:
@@ -188,6 +191,9 @@ class Interpreter:
             except ScpiError as error:
                 self.errors.push(error.code, error.message)
                 continue
+            except (ArithmeticError, ValueError):  # a value the instrument cannot represent
+                self.errors.push(DATA_OUT_OF_RANGE.code, DATA_OUT_OF_RANGE.message)
+                continue
             if answer is not None:
                 answers.append(answer)
         return ";".join(answers) if answers else None
@@ -236,11 +242,12 @@ def parse_number(
     if match is None:
         raise DATA_TYPE_ERROR
     number, suffix = float(match.group(1)), match.group(2).upper()
-    if not suffix:
-        return number
-    if suffix not in suffixes:
+    if suffix and suffix not in suffixes:
         raise SUFFIX_ERROR
-    return number * suffixes[suffix]
+    value = number * suffixes[suffix] if suffix else number
+    if not math.isfinite(value):  # 1e999: no instrument holds it
+        raise DATA_OUT_OF_RANGE
+    return value
 
 
 def parse_bool(text: str) -> bool:

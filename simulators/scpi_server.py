@@ -15,11 +15,16 @@ import socketserver
 import threading
 from typing import Protocol
 
+from simulators.scpi import INPUT_BUFFER_OVERRUN
+
 POLL_S = 0.05  # how soon `stop` takes effect
+MAX_LINE_BYTES = 1024 * 1024  # a 64 k-point arbitrary waveform in ASCII fits; longer overruns
 
 
 class Instrument(Protocol):
     def execute(self, message: str) -> str | None: ...
+
+    def push_error(self, code: int, message: str) -> None: ...
 
 
 class _Handler(socketserver.StreamRequestHandler):
@@ -30,9 +35,12 @@ class _Handler(socketserver.StreamRequestHandler):
             return
         self.server.track(self.request, add=True)
         try:
-            for raw in self.rfile:
+            while raw := self.rfile.readline(MAX_LINE_BYTES + 1):
                 if self.server.disconnected.is_set():
                     return
+                if len(raw) > MAX_LINE_BYTES and not raw.endswith(b"\n"):
+                    self._overrun()
+                    continue
                 if self.server.frozen.is_set():
                     continue
                 answer = self.server.instrument.execute(raw.decode("ascii", "replace"))
@@ -42,6 +50,13 @@ class _Handler(socketserver.StreamRequestHandler):
             return  # the peer or a fault closed the connection
         finally:
             self.server.track(self.request, add=False)
+
+    def _overrun(self) -> None:
+        """A line longer than the input buffer: the instrument says so and skips the rest of
+        it (read in bounded pieces, so memory stays bounded however long it is)."""
+        while (piece := self.rfile.readline(MAX_LINE_BYTES)) and not piece.endswith(b"\n"):
+            pass
+        self.server.instrument.push_error(INPUT_BUFFER_OVERRUN.code, INPUT_BUFFER_OVERRUN.message)
 
 
 class _Server(socketserver.ThreadingTCPServer):

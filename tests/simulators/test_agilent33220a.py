@@ -193,3 +193,29 @@ def test_switching_burst_on_fits_the_period_to_the_burst(gen):
     gen.execute("BURS:STAT ON")
     assert float(gen.execute("BURS:INT:PER?")) == pytest.approx(50.0 + 200e-9)
     assert errors(gen) == ['-221,"Settings conflict"']
+
+
+def test_a_value_no_instrument_holds_is_an_scpi_error_not_a_dropped_connection(gen):
+    with (
+        ScpiServer(gen, port=0) as server,
+        socket.create_connection((server.host, server.port), timeout=10) as s,
+    ):
+        reader = s.makefile("rb")
+        s.sendall(b"FREQ 1e999\nVOLT:UNIT DBM;VOLT 4000\nFREQ?\n")
+        assert reader.readline() == b"+1.000000000000000E+03\n"  # unchanged, and it answers
+        s.sendall(b"SYST:ERR?\n")
+        assert reader.readline().startswith(b"-222")
+
+
+def test_a_line_longer_than_the_input_buffer_overruns_and_the_next_one_works(gen):
+    from simulators.scpi_server import MAX_LINE_BYTES
+
+    with (
+        ScpiServer(gen, port=0) as server,
+        socket.create_connection((server.host, server.port), timeout=30) as s,
+    ):
+        reader = s.makefile("rb")
+        s.sendall(b"FREQ " + b"9" * (3 * MAX_LINE_BYTES) + b"\n*IDN?\n")
+        assert reader.readline().startswith(b"Agilent Technologies,33220A")
+        s.sendall(b"SYST:ERR?\n")
+        assert reader.readline() == b'-363,"Input buffer overrun"\n'
