@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from app.cli.output import print_json
+from app.cli.ranges import count, quantity
 from simulators.twin.acoustics import AcousticField, Burst, radiation_force_function
 from simulators.twin.chain import acoustic_load, helix_chain
 from simulators.twin.geometry import Helix
@@ -34,26 +35,44 @@ def register(commands: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     h = ACOUSTIC_HELIX
-    p.add_argument("--pitch-um", type=float, default=h.pitch_m / UM)
-    p.add_argument("--turns", type=float, default=h.turns)
-    p.add_argument("--filament-diameter-um", type=float, default=h.filament_diameter_m / UM)
-    p.add_argument("--helix-diameter-um", type=float, default=h.diameter_m / UM)
+    p.add_argument("--pitch-um", type=quantity(1, 1e5, above=True), default=h.pitch_m / UM)
+    p.add_argument("--turns", type=quantity(0.1, 1000), default=h.turns)
+    p.add_argument(
+        "--filament-diameter-um",
+        type=quantity(1, 1e4, above=True),
+        default=h.filament_diameter_m / UM,
+    )
+    p.add_argument(
+        "--helix-diameter-um", type=quantity(1, 1e5, above=True), default=h.diameter_m / UM
+    )
     p.add_argument("--handedness", choices=("right", "left"), default="right")
     p.add_argument("--material", choices=sorted(SOLIDS), default="nickel")
-    p.add_argument("--density", type=float, help="override the material's density, kg/m³")
-    p.add_argument("--c-long", type=float, help="override its longitudinal wave speed, m/s")
-    p.add_argument("--c-shear", type=float, help="override its shear wave speed, m/s")
+    p.add_argument(
+        "--density", type=quantity(1, 1e5), help="override the material's density, kg/m³"
+    )
+    p.add_argument(
+        "--c-long", type=quantity(1, 2e4), help="override its longitudinal wave speed, m/s"
+    )
+    p.add_argument("--c-shear", type=quantity(0, 2e4), help="override its shear wave speed, m/s")
     p.add_argument("--fluid", choices=sorted(FLUIDS), default="water")
-    p.add_argument("--viscosity-pa-s", type=float, help="override the fluid's viscosity")
-    p.add_argument("--pressure-kpa", type=float, default=100.0, help="p_a, kPa")
-    p.add_argument("--frequency-mhz", type=float, default=3.5)
+    p.add_argument(
+        "--viscosity-pa-s", type=quantity(1e-6, 1e3), help="override the fluid's viscosity"
+    )
+    p.add_argument("--pressure-kpa", type=quantity(0, 1e5), default=100.0, help="p_a, kPa")
+    p.add_argument("--frequency-mhz", type=quantity(1e-3, 100), default=3.5)
     p.add_argument("--wave", choices=("standing", "travelling"), default="standing")
-    p.add_argument("--burst-cycles", type=int, help="burst mode: cycles per burst")
-    p.add_argument("--burst-rate-hz", type=float, help="burst mode: bursts per second")
-    p.add_argument("--spheres", type=int, help="N_sph (default: one per filament diameter, ≥ 21)")
-    p.add_argument("--center-um", type=float, help="x_c, the helix's axial midpoint, µm")
-    p.add_argument("--tilt-deg", type=float, default=0.0)
-    p.add_argument("--spin-deg", type=float, default=0.0)
+    p.add_argument("--burst-cycles", type=count(1, 10**6), help="burst mode: cycles per burst")
+    p.add_argument(
+        "--burst-rate-hz", type=quantity(0, 1e7, above=True), help="burst mode: bursts per second"
+    )
+    p.add_argument(
+        "--spheres", type=count(1, 10_000), help="N_sph (default: one per filament diameter, ≥ 21)"
+    )
+    p.add_argument(
+        "--center-um", type=quantity(-1e6, 1e6), help="x_c, the helix's axial midpoint, µm"
+    )
+    p.add_argument("--tilt-deg", type=quantity(-360, 360), default=0.0)
+    p.add_argument("--spin-deg", type=quantity(-360, 360), default=0.0)
     p.set_defaults(handler=run)
 
 

@@ -12,11 +12,13 @@ from __future__ import annotations
 import argparse
 import ipaddress
 import os
+import socket
 import sys
 from pathlib import Path
 from typing import Any
 
 from app.cli.output import note
+from app.cli.ranges import count
 from app.config import load_config
 
 
@@ -29,7 +31,7 @@ def register(commands: Any) -> None:
     )
     p.add_argument("--config", type=Path, help="the rig's TOML file")
     p.add_argument("--host", default="127.0.0.1")
-    p.add_argument("--port", type=int, default=8000)
+    p.add_argument("--port", type=count(0, 65535), default=8000)
     p.add_argument("--data-dir", type=Path, help="where runs and the catalog are kept")
     p.add_argument(
         "--virtual-time", action="store_true", help="simulation as fast as the CPU allows (tests)"
@@ -44,6 +46,29 @@ def data_root(argument: Path | None) -> Path:
         return Path(os.environ["HELIXLAB_DATA_DIR"])
     base = os.environ.get("XDG_DATA_HOME") or Path.home() / ".local" / "share"
     return Path(base) / "helixlab"
+
+
+def usable_data_root(root: Path) -> Path:
+    """The data root, made if need be, and writable (a clear error otherwise, before the rig)."""
+    if root.exists() and not root.is_dir():
+        raise ValueError(f"the data directory {root} is a file")
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise ValueError(f"cannot make the data directory {root}: {error.strerror}") from None
+    if not os.access(root, os.W_OK):
+        raise ValueError(f"cannot write the data directory {root}")
+    return root
+
+
+def check_port(host: str, port: int) -> None:
+    """The address is free to listen on (said before the rig is assembled, not after)."""
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind((host, port))
+        except OSError as error:
+            raise ValueError(f"cannot listen on {host}:{port}: {error.strerror}") from None
 
 
 def is_loopback(host: str) -> bool:
@@ -67,7 +92,8 @@ def run(args: argparse.Namespace) -> int:
     from app.server.api.app import create_app
     from app.server.service import Service
 
-    root = data_root(args.data_dir)
+    root = usable_data_root(data_root(args.data_dir))
+    check_port(args.host, args.port)
     note("starting the rig (the first run on a machine compiles the twin, about 20 s)")
     service = Service(config, root, virtual_time=args.virtual_time)
     print(

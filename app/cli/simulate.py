@@ -20,6 +20,7 @@ import numpy as np
 
 from app.cli.force import burst
 from app.cli.output import note, print_json
+from app.cli.ranges import count, quantity, writable_file
 from simulators.twin.acoustics import AcousticField
 from simulators.twin.channel import Channel
 from simulators.twin.coils import CoilSet, rotating_field_currents
@@ -40,56 +41,88 @@ def register(commands: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     h = PRINTED_HELIX
-    p.add_argument("--pitch-mm", type=float, default=h.pitch_m / MM)
-    p.add_argument("--amplitude-mm", type=float, default=h.amplitude_m / MM)
-    p.add_argument("--filament-diameter-mm", type=float, default=h.filament_diameter_m / MM)
-    p.add_argument("--turns", type=float, default=h.turns)
+    p.add_argument("--pitch-mm", type=quantity(0, 100, above=True), default=h.pitch_m / MM)
+    p.add_argument("--amplitude-mm", type=quantity(0, 100, above=True), default=h.amplitude_m / MM)
+    p.add_argument(
+        "--filament-diameter-mm",
+        type=quantity(0, 100, above=True),
+        default=h.filament_diameter_m / MM,
+    )
+    p.add_argument("--turns", type=quantity(0.1, 1000), default=h.turns)
     p.add_argument("--handedness", choices=("right", "left"), default="right")
     p.add_argument("--tail-material", choices=sorted(SOLIDS), default="resin")
     p.add_argument("--head", action=argparse.BooleanOptionalAction, default=True)
-    p.add_argument("--head-diameter-mm", type=float, default=PRINTED_HEAD.diameter_m / MM)
-    p.add_argument("--head-length-mm", type=float, default=PRINTED_HEAD.length_m / MM)
+    p.add_argument(
+        "--head-diameter-mm",
+        type=quantity(0, 100, above=True),
+        default=PRINTED_HEAD.diameter_m / MM,
+    )
+    p.add_argument(
+        "--head-length-mm", type=quantity(0, 100, above=True), default=PRINTED_HEAD.length_m / MM
+    )
     p.add_argument("--head-material", choices=sorted(SOLIDS), default="ndfeb")
     p.add_argument("--fluid", choices=sorted(FLUIDS), default="glycerol")
-    p.add_argument("--viscosity-pa-s", type=float, help="default: the fluid's own")
-    p.add_argument("--field-mt", type=float, default=5.0, help="B0 at the coils' centre, mT")
-    p.add_argument("--frequency-hz", type=float, default=10.0, help="field rotation; sign = sense")
+    p.add_argument("--viscosity-pa-s", type=quantity(1e-6, 1e3), help="default: the fluid's own")
+    p.add_argument(
+        "--field-mt", type=quantity(0, 1000), default=5.0, help="B0 at the coils' centre, mT"
+    )
+    p.add_argument(
+        "--frequency-hz",
+        type=quantity(-1000, 1000),
+        default=10.0,
+        help="field rotation; sign = sense",
+    )
     p.add_argument("--uniform-field", action="store_true", help="ideal coils instead of the map")
-    p.add_argument("--moment-am2", type=float, default=PRINTED_MOMENT_AM2)
+    p.add_argument("--moment-am2", type=quantity(0, 1), default=PRINTED_MOMENT_AM2)
     p.add_argument(
         "--moment-angle-deg",
-        type=float,
+        type=quantity(-360, 360),
         default=0.0,
         help="direction of m in the cross-section, from the radial line at mid-length",
     )
-    p.add_argument("--rotations", type=float, default=20.0, help="field rotations to simulate")
+    p.add_argument(
+        "--rotations",
+        type=quantity(0, 1e5, above=True),
+        default=20.0,
+        help="field rotations to simulate",
+    )
     p.add_argument("--gravity", action=argparse.BooleanOptionalAction, default=True)
     p.add_argument(
         "--acoustic-pressure-kpa",
         "--acoustic",
         dest="acoustic_pressure_kpa",
-        type=float,
+        type=quantity(0, 1e5),
         default=0.0,
         help="transducer on with this p_a (kPa); 0 = off",
     )
-    p.add_argument("--acoustic-frequency-mhz", type=float, default=3.5)
+    p.add_argument("--acoustic-frequency-mhz", type=quantity(1e-3, 100), default=3.5)
     p.add_argument("--acoustic-wave", choices=("standing", "travelling"), default="standing")
-    p.add_argument("--burst-cycles", type=int)
-    p.add_argument("--burst-rate-hz", type=float)
-    p.add_argument("--channel-diameter-mm", type=float, help="default: unbounded fluid")
+    p.add_argument("--burst-cycles", type=count(1, 10**6))
+    p.add_argument("--burst-rate-hz", type=quantity(0, 1e7, above=True))
+    p.add_argument(
+        "--channel-diameter-mm", type=quantity(0, 1000, above=True), help="default: unbounded fluid"
+    )
     swirl = p.add_mutually_exclusive_group()
     swirl.add_argument(
         "--swirl",
-        type=float,
+        type=quantity(-100, 100),
         help="forced-vortex swirl Γ as in the thesis, per field rotation of 2π (it used π/10)",
     )
-    swirl.add_argument("--swirl-rad-s", type=float, help="forced-vortex swirl Γ in rad/s")
-    p.add_argument("--poiseuille-mm-s", type=float, default=0.0, help="axial flow on the axis")
+    swirl.add_argument(
+        "--swirl-rad-s", type=quantity(-1e4, 1e4), help="forced-vortex swirl Γ in rad/s"
+    )
+    p.add_argument(
+        "--poiseuille-mm-s", type=quantity(-1e4, 1e4), default=0.0, help="axial flow on the axis"
+    )
     p.add_argument("--drag-model", choices=("gray-hancock", "lighthill"), default="gray-hancock")
-    p.add_argument("--time-step-ms", type=float, default=2.0, help="largest integrator step")
-    p.add_argument("--temperature-k", type=float, default=293.15, help="Brownian motion; 0 = off")
+    p.add_argument(
+        "--time-step-ms", type=quantity(1e-3, 100), default=2.0, help="largest integrator step"
+    )
+    p.add_argument(
+        "--temperature-k", type=quantity(0, 1000), default=293.15, help="Brownian motion; 0 = off"
+    )
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out-csv", type=Path, help="write the trajectory here")
+    p.add_argument("--out-csv", type=writable_file, help="write the trajectory here")
     p.set_defaults(handler=run)
 
 

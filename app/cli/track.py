@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 
 from app.cli.output import ProgressBar, print_json
+from app.cli.ranges import quantity, writable_file
 from app.config import VisionConfig, load_config
 from app.loop.vision import estimate
 from app.rig import vision_settings
@@ -51,14 +52,18 @@ def register(commands: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("video", type=Path, help="a video file OpenCV can read")
-    p.add_argument("--out", type=Path, required=True, help="the CSV to write")
+    p.add_argument("--out", type=writable_file, required=True, help="the CSV to write")
     p.add_argument("--config", type=Path, help="the rig's TOML file (camera and vision)")
     p.add_argument("--roi-xy", type=region, metavar="X,Y,W,H", help="the direct view (0-based)")
     p.add_argument("--roi-xz", type=region, metavar="X,Y,W,H", help="the mirrored view")
-    p.add_argument("--mm-per-px", type=float, help="scale of both views")
+    p.add_argument("--mm-per-px", type=quantity(0, 100, above=True), help="scale of both views")
     p.add_argument("--minor-axis-px", type=pair, metavar="A,B", help="accepted minor axis range")
     p.add_argument("--major-axis-px", type=pair, metavar="A,B", help="accepted major axis range")
-    p.add_argument("--ref-area-px", type=float, help="the swimmer's area, to choose among blobs")
+    p.add_argument(
+        "--ref-area-px",
+        type=quantity(0, 1e8, above=True),
+        help="the swimmer's area, to choose among blobs",
+    )
     p.set_defaults(handler=run)
 
 

@@ -2,6 +2,8 @@
 
 import json
 import math
+import re
+import socket
 import subprocess
 from pathlib import Path
 
@@ -65,7 +67,7 @@ def test_force_burst_mode_scales_by_the_duty():
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--pressure-kpa", "-5"], "p_a"),
+        (["--pressure-kpa", "-5"], "--pressure-kpa: -5 is outside [0, 100000]"),
         (["--burst-cycles", "5"], "both --burst-cycles and --burst-rate-hz"),
         (["--c-shear", "5000"], "bulk modulus"),
         (["--burst-cycles", "50000", "--burst-rate-hz", "5000"], "duty"),
@@ -203,3 +205,52 @@ def test_check_rig_says_why_real_hardware_did_not_come_up():
     )
     assert done.returncode == 2
     assert "NI-DAQmx is not installed" in done.stderr  # this machine has no NI driver
+
+
+@pytest.mark.parametrize(
+    "arguments",
+    [
+        ["force", "--pitch-um", "inf"],
+        ["force", "--turns", "1e9"],
+        ["force", "--pressure-kpa", "1e308"],
+        ["simulate", "--rotations", "inf"],
+        ["simulate", "--rotations", "1e12"],
+        ["simulate", "--field-mt", "1e30"],
+        ["simulate", "--time-step-ms", "1e-9"],
+        ["simulate", "--acoustic-pressure-kpa", "nan"],
+        ["track", "video.avi", "--out", "x.csv", "--mm-per-px", "-0.0317"],
+        ["track", "video.avi", "--out", "x.csv", "--mm-per-px", "0"],
+        ["track", "video.avi", "--out", "x.csv", "--mm-per-px", "nan"],
+        ["serve", "--port", "70000"],
+        ["simulate", "--out-csv", "/proc/no/such/folder/out.csv"],
+    ],
+)
+def test_a_flag_out_of_its_range_is_one_line_and_exit_2(arguments):
+    done = helixlab(*arguments)
+    assert done.returncode == 2
+    assert "Traceback" not in done.stderr
+    assert re.search(r"outside|not a|cannot write", done.stderr), done.stderr
+
+
+def test_serve_refuses_a_data_directory_it_cannot_use_before_starting(tmp_path):
+    a_file = tmp_path / "file"
+    a_file.write_text("")
+    done = helixlab("serve", "--data-dir", str(a_file))
+    assert done.returncode == 2
+    assert "is a file" in done.stderr
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        done = helixlab(
+            "serve", "--data-dir", str(tmp_path / "d"), "--port", str(busy.getsockname()[1])
+        )
+    assert done.returncode == 2
+    assert "cannot listen" in done.stderr
+
+
+def test_a_campaign_file_nested_beyond_reason_is_refused(tmp_path):
+    path = tmp_path / "deep.json"
+    path.write_text("[" * 100_000 + "]" * 100_000)
+    done = helixlab("campaign", "run", str(path), "--sim", "--virtual-time")
+    assert done.returncode == 2
+    assert "Traceback" not in done.stderr
