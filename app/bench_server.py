@@ -1,10 +1,12 @@
 """Benchmarks of the server: the engine's frame rate with 20 WebSocket clients reading telemetry
-at 30 Hz against none, and `GET /state` latency. The simulated rig, paced at 30 fps, served by
-uvicorn in a thread on a loopback port."""
+at 30 Hz against none (and with 50 clients plus 20 GET /state a second), `GET /state` latency,
+and the growth of resident memory while idle after campaigns (a leak shows as MB/h). The
+simulated rig, paced at 30 fps, served by uvicorn in a thread on a loopback port."""
 
 from __future__ import annotations
 
 import asyncio
+import os
 import socket
 import tempfile
 import threading
@@ -21,6 +23,8 @@ from websockets.asyncio.client import connect
 
 from app.config import RigConfig
 from app.server.api.app import create_app
+from app.server.campaigns import Campaign
+from app.server.client import Client
 from app.server.service import Service
 
 CLIENTS = 20
@@ -75,7 +79,7 @@ def _clients(url: str, stop: threading.Event, counts: list[int]) -> None:
     async def main() -> None:
         done = asyncio.Event()
         readers = [
-            asyncio.create_task(_read_telemetry(url, done, counts, k)) for k in range(CLIENTS)
+            asyncio.create_task(_read_telemetry(url, done, counts, k)) for k in range(len(counts))
         ]
         while not stop.is_set():
             await asyncio.sleep(0.05)
@@ -85,19 +89,63 @@ def _clients(url: str, stop: threading.Event, counts: list[int]) -> None:
     asyncio.run(main())
 
 
+def _requests(base: str, stop: threading.Event, per_s: float) -> None:
+    """GET /state at `per_s` requests a second, until `stop`."""
+    with httpx.Client(base_url=base) as http:
+        while not stop.wait(1.0 / per_s):
+            http.get("/state")
+
+
+def crowded_frame_rate(
+    port: int, service: Service, clients: int, per_s: float, seconds: float
+) -> tuple[float, float]:
+    """The engine's frame rate with `clients` telemetry readers and `per_s` GET /state a
+    second, and the messages each reader got per second."""
+    stop, counts = threading.Event(), [0] * clients
+    url = f"ws://127.0.0.1:{port}/api/v1/ws/telemetry"
+    load = [threading.Thread(target=_clients, args=(url, stop, counts), daemon=True)]
+    if per_s:
+        base = f"http://127.0.0.1:{port}/api/v1"
+        load.append(threading.Thread(target=_requests, args=(base, stop, per_s), daemon=True))
+    for thread in load:
+        thread.start()
+    time.sleep(1.0)  # all connected
+    received_before = sum(counts)
+    fps = frame_rate(service, seconds)
+    received = sum(counts) - received_before
+    stop.set()
+    for thread in load:
+        thread.join(timeout=30)
+    return fps, received / clients / seconds
+
+
+def resident_mb() -> float:
+    """This process's resident memory (Linux)."""
+    pages = int(Path("/proc/self/statm").read_text().split()[1])
+    return pages * os.sysconf("SC_PAGE_SIZE") / 1e6
+
+
+def rss_growth_after_campaigns(port: int, campaigns: int, idle_s: float) -> float:
+    """MB/h of resident memory while idle after `campaigns` short campaigns over HTTP."""
+    with Client(f"http://127.0.0.1:{port}") as lab:
+        lab.take_lock(holder="bench")
+        steps = [{"action": "hover", "duration_s": 1.0}, {"action": "stop"}]
+        for _ in range(campaigns):
+            campaign = Campaign.model_validate({"name": "bench", "steps": steps})
+            lab.wait_for_campaign(lab.submit_campaign(campaign), poll_s=0.2)
+        lab.release_lock()
+    time.sleep(1.0)
+    before = resident_mb()
+    time.sleep(idle_s)
+    return (resident_mb() - before) / idle_s * 3600.0
+
+
 def server_benchmarks(seconds: float) -> dict[str, Any]:
     with serving() as (service, port):
         alone_fps = frame_rate(service, seconds)
-        stop, counts = threading.Event(), [0] * CLIENTS
-        url = f"ws://127.0.0.1:{port}/api/v1/ws/telemetry"
-        readers = threading.Thread(target=_clients, args=(url, stop, counts), daemon=True)
-        readers.start()
-        time.sleep(1.0)  # all connected
-        received_before = sum(counts)
-        crowded_fps = frame_rate(service, seconds)
-        received = sum(counts) - received_before
-        stop.set()
-        readers.join(timeout=30)
+        crowded_fps, per_client = crowded_frame_rate(port, service, CLIENTS, 0.0, seconds)
+        busy_fps, _ = crowded_frame_rate(port, service, 50, 20.0, seconds)
+        growth = rss_growth_after_campaigns(port, campaigns=3, idle_s=seconds)
         latencies_ms = []
         with httpx.Client(base_url=f"http://127.0.0.1:{port}/api/v1") as http:
             for _ in range(200):
@@ -108,7 +156,9 @@ def server_benchmarks(seconds: float) -> dict[str, Any]:
         "server_engine_fps_no_clients": alone_fps,
         "server_engine_fps_20_ws_clients": crowded_fps,
         "server_engine_fps_ratio": crowded_fps / alone_fps,
-        "server_ws_messages_per_client_s": received / CLIENTS / seconds,
+        "server_ws_messages_per_client_s": per_client,
+        "engine_fps_ratio_50_ws_clients_20_rps": busy_fps / alone_fps,
+        "server_rss_growth_mb_per_h_after_campaigns": growth,
         "server_state_latency_p50_ms": float(np.percentile(latencies_ms, 50)),
         "server_state_latency_p99_ms": float(np.percentile(latencies_ms, 99)),
     }

@@ -1,0 +1,64 @@
+"""Schema fuzzing (schemathesis, a fuzzer no one here wrote) of the OpenAPI spec against a live
+`helixlab serve` on the simulated rig, with the operator lock held: no request may answer 5xx,
+and afterwards the server still answers and RESET still leaves FAULT. Bounded in examples."""
+
+import httpx
+import pytest
+import schemathesis
+from hypothesis import HealthCheck, Phase, given, settings
+
+from tests.servers import free_port, start_server, stop_server
+
+EXAMPLES_PER_OPERATION = 25
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    port = free_port()
+    server = start_server(tmp_path_factory.mktemp("fuzz-data"), port)
+    yield f"http://127.0.0.1:{port}"
+    stop_server(server)
+
+
+def lock_key(base: str) -> str:
+    """The lock, taken anew for each case (a fuzzed DELETE /lock or force-take may drop it)."""
+    reply = httpx.post(f"{base}/api/v1/lock", json={"force": True, "holder": "fuzz"}, timeout=15)
+    return str(reply.json()["key"])
+
+
+def test_no_request_makes_the_server_fail(live):
+    schema = schemathesis.openapi.from_url(f"{live}/openapi.json")
+    operations = [result.ok() for result in schema.get_all_operations()]
+    assert len(operations) > 20
+
+    for operation in operations:
+
+        @given(case=operation.as_strategy())
+        @settings(
+            max_examples=EXAMPLES_PER_OPERATION,
+            deadline=None,
+            phases=[Phase.generate],
+            suppress_health_check=list(HealthCheck),
+            database=None,
+        )
+        def fuzz(case):
+            headers = {"X-Helixlab-Lock": lock_key(live)}
+            case.call_and_validate(
+                base_url=live,
+                headers=headers,
+                timeout=15,
+                checks=[schemathesis.checks.not_a_server_error],
+            )
+
+        fuzz()
+
+
+def test_after_the_fuzzing_the_server_answers_and_reset_leaves_fault(live):
+    with httpx.Client(base_url=f"{live}/api/v1", timeout=15) as api:
+        headers = {"X-Helixlab-Lock": lock_key(live)}
+        for record in api.get("/campaigns").json():
+            if record["status"] == "running":
+                api.post(f"/campaigns/{record['id']}/abort", headers=headers)
+        assert api.post("/estop").json() == {"mode": "FAULT"}
+        assert api.post("/reset", headers=headers).json() == {"mode": "IDLE"}
+        assert api.get("/state").json()["mode"] == "IDLE"
