@@ -29,6 +29,19 @@ GREEN, RED, BLUE = (0, 200, 0), (0, 0, 255), (255, 128, 0)
 FRAME_NUMBER = struct.Struct(">Q")  # the header of every video message
 
 
+MAX_EVERY = 3600  # one snapshot in 3600: two minutes at 30 fps
+
+
+async def _decimation(websocket: WebSocket) -> int | None:
+    """`every` from the query (1 by default); a bad one closes the socket saying why."""
+    text = websocket.query_params.get("every", "1")
+    if text.isdigit() and 1 <= int(text) <= MAX_EVERY:
+        return int(text)
+    reason = f"every must be a whole number from 1 to {MAX_EVERY}, not {text[:20]!r}"
+    await websocket.close(code=status.WS_1008_POLICY_VIOLATION, reason=reason)
+    return None
+
+
 async def _accepted(websocket: WebSocket) -> bool:
     allowed = service_of(websocket).config.server.cors_origins
     if not same_origin(websocket.headers, allowed):
@@ -51,9 +64,9 @@ async def _latest(subscriber: Subscriber) -> None:
 
 
 @router.websocket("/telemetry")
-async def telemetry(websocket: WebSocket, every: int = 1) -> None:
-    """`every=n`: one snapshot in n (events always)."""
-    if not await _accepted(websocket):
+async def telemetry(websocket: WebSocket) -> None:
+    """`every=n` (1–3600): one snapshot in n (events always)."""
+    if not await _accepted(websocket) or (every := await _decimation(websocket)) is None:
         return
     hub = service_of(websocket).hub
     subscriber = hub.attach(every)
@@ -102,9 +115,10 @@ def overlay(
 
 
 @router.websocket("/video")
-async def video(websocket: WebSocket, overlay_on: bool = False, every: int = 1) -> None:
-    """JPEG frames as binary messages; `overlay_on=true` draws regions, swimmer and target."""
-    if not await _accepted(websocket):
+async def video(websocket: WebSocket, overlay_on: bool = False) -> None:
+    """JPEG frames as binary messages, `every=n` (1–3600) one in n; `overlay_on=true` draws
+    regions, swimmer and target."""
+    if not await _accepted(websocket) or (every := await _decimation(websocket)) is None:
         return
     service = service_of(websocket)
     settings = service.engine.vision

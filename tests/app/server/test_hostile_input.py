@@ -169,3 +169,14 @@ def test_memory_stays_flat_after_campaigns():
     with serving() as (_, port):
         growth_mb_per_h = rss_growth_after_campaigns(port, campaigns=2, idle_s=3.0)
     assert growth_mb_per_h < 2_000
+
+
+@pytest.mark.parametrize("every", ["abc", "0", "1000000000", "-1"])
+def test_a_bad_decimation_is_a_clear_refusal(client, every):
+    with (
+        client.websocket_connect(f"/api/v1/ws/telemetry?every={every}") as ws,
+        pytest.raises(WebSocketDisconnect) as refused,
+    ):
+        ws.receive_json()
+    assert refused.value.code == 1008
+    assert "every must be a whole number" in refused.value.reason
