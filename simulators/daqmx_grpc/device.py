@@ -142,6 +142,11 @@ class Task:
         return self.rate_hz is not None
 
     @property
+    def device(self) -> str:
+        """The device of its channels ("" before it has any); a task spans one device here."""
+        return self.channels[0].physical.split("/")[0] if self.channels else ""
+
+    @property
     def capacity(self) -> int:
         """Samples per channel the buffer holds: as configured, else what was written before the
         start or the timing's samples per channel, whichever is more."""
@@ -423,7 +428,6 @@ class SimulatedDaqmx:
         self.start(task.name)
         for channel, value in zip(task.channels, data[-1], strict=True):
             self._set_output(channel.physical, float(value))
-        self._record(task, self.clock.now_s(), 0.0, data[-1:])
         task.written += len(data)
         if not was_running:  # an auto-started on-demand write: the task stops again
             self._stop(task)
@@ -432,7 +436,7 @@ class SimulatedDaqmx:
     def _wait_for_room(self, task: Task, samples: int, timeout_s: float) -> None:
         """Until the buffer has room. The timeout runs in the simulation's time: a stepped
         clock that stands still frees no room, and times nothing out."""
-        device = task.channels[0].physical.split("/")[0] if task.channels else ""
+        device = task.device
         deadline = self.clock.now_s() + (1e9 if timeout_s < 0 else timeout_s)
         while DeviceFault.TIMEOUT in self.faults.get(device, ()) or (
             task.capacity - task.queued_samples < samples
@@ -509,7 +513,7 @@ class SimulatedDaqmx:
             or task.regeneration != DONT_ALLOW_REGENERATION
         ):
             return False
-        device = task.channels[0].physical.split("/")[0] if task.channels else ""
+        device = task.device
         if self.faults.get(device, set()) & {DeviceFault.TIMEOUT, DeviceFault.UNDERFLOW}:
             return False
         self._play(task, until_s, allow_underflow=False)
@@ -539,7 +543,7 @@ class SimulatedDaqmx:
         not yet allowed: a lockstep advance waits for the writer)."""
         if task.rate_hz is None or not task.running or task.error is not None:
             return
-        device = task.channels[0].physical.split("/")[0] if task.channels else ""
+        device = task.device
         if DeviceFault.TIMEOUT in self.faults.get(device, ()):
             task.start_s = until_s - task.generated / task.rate_hz  # its clock has stopped
             return
