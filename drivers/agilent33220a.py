@@ -13,7 +13,6 @@ across the amplifier. After an I/O failure the next call reconnects.
 from __future__ import annotations
 
 import contextlib
-import math
 from collections.abc import Callable
 from dataclasses import replace
 from typing import TypeVar
@@ -213,7 +212,7 @@ class Agilent33220A:
 
     def _verified(self, wanted: GeneratorSettings) -> GeneratorSettings:
         got = self.read_settings()
-        if not _close(got, wanted):
+        if not got.matches(wanted, READ_BACK_TOLERANCE):
             self._set("OUTP OFF")
             raise InstrumentError(f"33220A read back {got}, not the {wanted} asked for")
         return got
@@ -229,23 +228,4 @@ def _check_burst_fits(settings: GeneratorSettings) -> None:
 
 
 def _same_but_output(a: GeneratorSettings, b: GeneratorSettings) -> bool:
-    return _close(a, replace(b, output_on=a.output_on))
-
-
-def _close(a: GeneratorSettings, b: GeneratorSettings) -> bool:
-    def near(x: float, y: float) -> bool:
-        return math.isclose(x, y, rel_tol=READ_BACK_TOLERANCE, abs_tol=1e-12)
-
-    if a.output_on != b.output_on or (a.burst is None) != (b.burst is None):
-        return False
-    scalars = near(a.frequency_hz, b.frequency_hz) and near(a.amplitude_vpp, b.amplitude_vpp)
-    scalars = scalars and near(a.offset_v, b.offset_v)
-    if a.burst is None or b.burst is None:
-        return scalars
-    return (
-        scalars
-        and a.burst.cycles == b.burst.cycles
-        and near(a.burst.rate_hz, b.burst.rate_hz)
-        and near(a.burst.phase_deg, b.burst.phase_deg)
-        and a.burst.trigger_source == b.burst.trigger_source
-    )
+    return a.matches(replace(b, output_on=a.output_on), READ_BACK_TOLERANCE)

@@ -215,6 +215,27 @@ class GeneratorSettings:
             return 1.0
         return self.burst.cycles * self.burst.rate_hz / self.frequency_hz
 
+    def matches(self, other: GeneratorSettings, rel_tol: float = 1e-6) -> bool:
+        """The same output state, numbers equal to `rel_tol` (what an instrument reads back)."""
+
+        def near(x: float, y: float) -> bool:
+            return math.isclose(x, y, rel_tol=rel_tol, abs_tol=1e-12)
+
+        a, b = self, other
+        if a.output_on != b.output_on or (a.burst is None) != (b.burst is None):
+            return False
+        scalars = near(a.frequency_hz, b.frequency_hz) and near(a.amplitude_vpp, b.amplitude_vpp)
+        scalars = scalars and near(a.offset_v, b.offset_v)
+        if a.burst is None or b.burst is None:
+            return scalars
+        return (
+            scalars
+            and a.burst.cycles == b.burst.cycles
+            and near(a.burst.rate_hz, b.burst.rate_hz)
+            and near(a.burst.phase_deg, b.burst.phase_deg)
+            and a.burst.trigger_source == b.burst.trigger_source
+        )
+
 
 class FunctionGenerator(Protocol):
     def apply(self, settings: GeneratorSettings) -> GeneratorSettings:

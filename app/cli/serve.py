@@ -87,10 +87,10 @@ def run(args: argparse.Namespace) -> int:
             f"refusing to serve on {args.host} without access tokens: add [[server.tokens]] "
             "to the configuration, or serve on 127.0.0.1"
         )
-    import uvicorn  # the server's own dependencies, loaded only to serve
-
+    # the server's own dependencies, loaded only to serve
     from app.server.api.app import create_app
     from app.server.service import Service
+    from app.server.serving import SafeServer
 
     root = usable_data_root(data_root(args.data_dir))
     check_port(args.host, args.port)
@@ -101,5 +101,5 @@ def run(args: argparse.Namespace) -> int:
         file=sys.stderr,
         flush=True,
     )
-    uvicorn.run(create_app(service), host=args.host, port=args.port, log_level="warning")
+    SafeServer(create_app(service), service, host=args.host, port=args.port).run()
     return 0

@@ -41,7 +41,7 @@ class AcousticOff:
 
 @dataclass(frozen=True)
 class Stop:
-    pass
+    reason: str = "stop"  # for the record: an operator's STOP, or why the server stopped
 
 
 @dataclass(frozen=True)

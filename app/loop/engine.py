@@ -36,6 +36,7 @@ from app.loop.commands import (
     Initialize,
     Note,
     Reset,
+    Stop,
     generator_settings,
 )
 from app.loop.control import (
@@ -138,6 +139,12 @@ class Engine:
     def shutdown(self) -> None:
         self._stop.set()
 
+    def outputs_off_from_outside(self, reason: str) -> None:
+        """Transducer off and coils to zero from another thread, for when the engine's own
+        does not answer (wedged): the drivers are called directly, and the record says so."""
+        self._safe_outputs()
+        self._event("outputs_off", reason=reason, by="outside the engine thread")
+
     # --- the heartbeat ----------------------------------------------------------------------
 
     @property
@@ -178,9 +185,9 @@ class Engine:
         return snapshot
 
     def _control(self, seen: Estimate) -> Vector | None:
+        self._watch_transducer()
         if self.mode not in STEERING_MODES:
             return None
-        self._watch_transducer()
         position = seen.position_mm
         if position is None:
             engine = self._config.engine
@@ -234,13 +241,28 @@ class Engine:
         self._field = command
 
     def _watch_transducer(self) -> None:
-        """Once a second in ACOUSTIC, read the generator back: a generator that has dropped its
-        output (or its connection) is a fault, not a silent experiment."""
-        if self._transducer is None or self.frame % max(1, round(1.0 / self._period_s)):
+        """Once a second, in every mode, read the generator back: an output that is on outside
+        ACOUSTIC (its front panel, another program), off in it, or a waveform that is not the
+        one set, is a fault with the outputs off — not a silent experiment."""
+        if self.frame % max(1, round(1.0 / self._period_s)):
             return
         state = self.rig.generator.read_settings()
+        expected = self._transducer
+        if expected is None:
+            if state.output_on:
+                raise InstrumentError(
+                    f"the function generator's output is on in {self.mode.value} "
+                    f"({state.amplitude_vpp:.4g} Vpp at {state.frequency_hz:.6g} Hz), "
+                    "set by something other than helixlab"
+                )
+            return
         if not state.output_on:
             raise InstrumentError("the function generator's output went off by itself")
+        if not state.matches(expected):
+            raise InstrumentError(
+                f"the function generator's waveform changed by itself: {state} instead of "
+                f"{expected}"
+            )
 
     # --- commands ---------------------------------------------------------------------------
 
@@ -288,7 +310,8 @@ class Engine:
             self._steering.reset()
         if isinstance(command, Reset):
             self.fault = None
-        self._transition(target, type(command).__name__.lower())
+        reason = command.reason if isinstance(command, Stop) else type(command).__name__.lower()
+        self._transition(target, reason)
         return self.mode
 
     def _check_target(self, target_mm: Vector) -> None:

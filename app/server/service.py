@@ -23,7 +23,7 @@ from typing import Any
 
 from app.config import RigConfig
 from app.loop.clock import WallClock
-from app.loop.commands import Command, EmergencyStop, Note
+from app.loop.commands import Command, EmergencyStop, Note, Stop
 from app.loop.engine import Engine
 from app.loop.telemetry import Event, Message, Snapshot
 from app.rig import Rig, assemble
@@ -210,11 +210,11 @@ class CampaignQueue:
             raise KeyError(campaign_id)
         return record
 
-    def stop(self) -> None:
+    def stop(self, timeout_s: float = 30.0) -> None:
         self._stop.set()
         self._control.aborted.set()
         self._wake.set()
-        self._thread.join(timeout=30)
+        self._thread.join(timeout=timeout_s)
 
     def _work(self) -> None:
         while not self._stop.is_set():
@@ -304,11 +304,23 @@ class Service:
         self.campaigns.abort_active()
         return self.engine.submit(EmergencyStop(by))
 
-    def close(self) -> None:
-        """Campaigns stopped, the engine stopped with outputs off, the run closed."""
-        self.campaigns.stop()
+    def make_safe(self, reason: str, timeout_s: float = 1.0) -> None:
+        """Outputs off now, before anything else of a shutdown: by the engine if it answers
+        within `timeout_s`, else through the drivers from this thread."""
+        self.campaigns.abort_active()
+        try:
+            self.engine.submit(Stop(f"{reason}: outputs off first")).result(timeout=timeout_s)
+        except TimeoutError:
+            self.engine.outputs_off_from_outside(f"{reason}; the engine did not answer")
+
+    def close(self, timeout_s: float = 2.0) -> None:
+        """Campaigns stopped, the engine stopped with outputs off, the run closed; each wait
+        bounded, so a stop signal ends the process within seconds whatever hangs."""
+        self.campaigns.stop(timeout_s)
         self.engine.shutdown()
-        self._thread.join(timeout=30)
+        self._thread.join(timeout=timeout_s)
+        if self._thread.is_alive():
+            self.engine.outputs_off_from_outside("closing; the engine thread did not stop")
         self.rig.close()
         self.recorder.close()
         self.catalog.close()

@@ -226,3 +226,26 @@ def test_a_setting_that_breaks_the_next_steps_is_rolled_back_into_a_fault(engine
     assert engine.step().mode == Mode.IDLE
     assert reset.result(timeout=0) == Mode.IDLE
     assert engine.rig.coils.waveform.is_zero
+
+
+def test_a_generator_switched_on_behind_the_engines_back_is_a_fault_in_any_mode(engine):
+    generator = engine.rig.simulated_generator
+    for command in ("BURS:STAT OFF", "VOLT 1", "OUTP ON"):  # its front panel, another program
+        generator.execute(command)
+    snapshots = [engine.step() for _ in range(31)]  # read back once a second
+    assert snapshots[-1].mode == Mode.FAULT
+    assert "output is on in IDLE" in engine.fault
+    assert not generator.output.output_on  # and it is off again
+
+
+def test_a_waveform_changed_behind_the_engines_back_in_acoustic_is_a_fault(engine):
+    engine.submit(Start())
+    engine.step()
+    engine.submit(AcousticOn())
+    engine.step()
+    assert engine.mode == Mode.ACOUSTIC
+    engine.rig.simulated_generator.execute("VOLT 0.2")
+    snapshots = [engine.step() for _ in range(31)]
+    assert snapshots[-1].mode == Mode.FAULT
+    assert "waveform changed by itself" in engine.fault
+    assert not engine.rig.simulated_generator.output.output_on

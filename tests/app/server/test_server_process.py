@@ -1,9 +1,12 @@
 """`helixlab serve` as a process: killed with -9 mid-run it loses only the last moments; the next
 start marks the run interrupted. SIGTERM closes the run properly."""
 
+import base64
 import csv
 import json
+import os
 import signal
+import socket
 import subprocess
 import time
 
@@ -64,25 +67,38 @@ def test_kill_9_mid_run_then_restart_marks_it_interrupted_and_keeps_its_files(tm
     assert (len(segments) - 1) * 60 <= len(complete)
 
 
-def test_sigterm_closes_the_run_and_switches_everything_off(tmp_path, port):
+def stalled_client(port: int) -> socket.socket:
+    """A video WebSocket whose client never reads: the server's sends back up."""
+    client = socket.create_connection(("127.0.0.1", port))
+    client.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    key = base64.b64encode(os.urandom(16)).decode()
+    request = (
+        f"GET /api/v1/ws/video HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n"
+        f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n"
+    )
+    client.sendall(request.encode())
+    return client
+
+
+def test_sigterm_in_acoustic_with_a_stalled_client_switches_off_first_and_exits(tmp_path, port):
     server = start_server(tmp_path, port)
     with httpx.Client(base_url=f"http://127.0.0.1:{port}/api/v1", timeout=10) as api:
         run_id = recording_run(api)
-        time.sleep(1.0)
-    server.send_signal(signal.SIGTERM)
-    # uvicorn shuts down gracefully, then re-raises the signal for the exit status
-    assert server.wait(timeout=60) in (0, -signal.SIGTERM)
+        wait_for(lambda: api.get("/state").json()["mode"] == "START")
+        lock = {"X-Helixlab-Lock": api.post("/lock", json={"force": True}).json()["key"]}
+        api.post("/acoustic/on", headers=lock).raise_for_status()
+        with stalled_client(port):
+            time.sleep(2.0)  # long enough for its buffers to fill
+            server.send_signal(signal.SIGTERM)
+            # uvicorn shuts down, then re-raises the signal for the exit status
+            assert server.wait(timeout=5) in (0, -signal.SIGTERM)  # the issue's bound
     header = json.loads((tmp_path / "runs" / run_id / "run.json").read_text())
     assert header["outcome"] == "completed"
     assert header["frames"] > 0
     events = (tmp_path / "runs" / run_id / "events.jsonl").read_text().splitlines()
-    assert json.loads(events[-1]) | {"frame": 0, "time_s": 0} == {
-        "frame": 0,
-        "time_s": 0,
-        "kind": "shutdown",
-        "transducer": "off",
-        "coils": "zero",
-    }
+    last = json.loads(events[-1])
+    assert (last["kind"], last["previous"], last["mode"]) == ("mode", "ACOUSTIC", "IDLE")
+    assert last["reason"] == "signal SIGTERM: outputs off first"  # IDLE: all outputs off
 
 
 def test_serving_beyond_loopback_needs_tokens(tmp_path):

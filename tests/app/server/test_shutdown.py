@@ -1,0 +1,38 @@
+"""Stopping always works: with the engine thread wedged, the outputs go off through the drivers
+from the stopping thread, and closing the service still ends in bounded time."""
+
+import threading
+import time
+
+from app.config import RigConfig
+from app.loop.commands import AcousticOn, Initialize
+from app.loop.control import FixedTarget
+from app.loop.modes import Mode
+from app.loop.telemetry import Event
+from app.server.service import Service
+from tests.polling import wait_for
+
+
+def test_a_wedged_engine_cannot_keep_the_outputs_on(tmp_path):
+    service = Service(RigConfig(), tmp_path, virtual_time=True)
+    release = threading.Event()
+    events: list[Event] = []
+    service.engine.subscribe(lambda m: events.append(m) if isinstance(m, Event) else None)
+    try:
+        service.command(Initialize(FixedTarget((9.0, 0.0, 0.0)))).result(timeout=30)
+        wait_for(lambda: service.engine.mode == Mode.START, timeout_s=60)
+        assert service.command(AcousticOn()).result(timeout=10) == Mode.ACOUSTIC
+        assert service.rig.simulated_generator.output.output_on
+        service.engine.step = lambda: release.wait(30)  # the next step never returns
+        time.sleep(0.2)
+        started = time.monotonic()
+        service.make_safe("test", timeout_s=0.5)
+        assert time.monotonic() - started < 2.0
+        assert not service.rig.simulated_generator.output.output_on
+        assert service.rig.coils.waveform.is_zero
+        assert any(e.kind == "outputs_off" for e in events)
+    finally:
+        started = time.monotonic()
+        service.close(timeout_s=1.0)
+        assert time.monotonic() - started < 10.0
+        release.set()
