@@ -49,7 +49,7 @@ function outcomes(results) {
 export function CampaignsPage() {
   const [campaigns, setCampaigns] = useState(null);
   // queueing and steering campaigns is control: the lock holder's
-  const operator = useStore((s) => Boolean(s.server && s.server.lock && s.server.lock.yours));
+  const controlling = useStore((s) => Boolean(s.server && s.server.lock && s.server.lock.yours));
   const load = () => call("GET", "/campaigns").then(setCampaigns, (error) => notify(error.message));
   useEffect(() => {
     load();
@@ -69,9 +69,9 @@ export function CampaignsPage() {
   const queue = (campaigns || []).filter((c) => ACTIVE.includes(c.status));
   const history = (campaigns || []).filter((c) => !ACTIVE.includes(c.status));
   return html`<div class="campaigns">
-    ${!operator && html`<p class="readonly">read-only: take the lock to submit or steer campaigns</p>`}
-    <${Submit} can=${operator} onSubmitted=${load} />
-    <section><h2>Queue <button disabled=${!operator || !queue.length} onClick=${clear}>Clear queue…</button></h2>
+    ${!controlling && html`<p class="readonly">read-only: take the lock to submit or steer campaigns</p>`}
+    <${Submit} can=${controlling} onSubmitted=${load} />
+    <section><h2>Queue <button disabled=${!controlling || !queue.length} onClick=${clear}>Clear queue…</button></h2>
       ${queue.length ? html`<table data-testid="campaign-queue">
         <thead><tr><th>campaign</th><th>name</th><th>status</th><th>progress</th><th>now</th><th>elapsed</th><th></th></tr></thead>
         <tbody>${queue.map((c) => html`<tr data-campaign=${c.id}>
@@ -79,9 +79,9 @@ export function CampaignsPage() {
           <td><progress max=${c.steps} value=${c.step}></progress> step ${Math.min(c.step + 1, c.steps)} of ${c.steps}</td>
           <td>${c.action || "—"}</td><td>${duration(c.elapsed_s)}</td>
           <td>
-            <button disabled=${!operator || c.status === "paused"} onClick=${() => control(c.id, "pause")}>Pause</button>
-            <button disabled=${!operator || c.status !== "paused"} onClick=${() => control(c.id, "resume")}>Resume</button>
-            <button disabled=${!operator} onClick=${() => control(c.id, "abort")}>Abort…</button>
+            <button disabled=${!controlling || c.status === "paused"} onClick=${() => control(c.id, "pause")}>Pause</button>
+            <button disabled=${!controlling || c.status !== "paused"} onClick=${() => control(c.id, "resume")}>Resume</button>
+            <button disabled=${!controlling} onClick=${() => control(c.id, "abort")}>Abort…</button>
           </td></tr>`)}</tbody></table>`
       : html`<p>Nothing queued.</p>`}
     </section>
