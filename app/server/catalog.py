@@ -39,6 +39,9 @@ CREATE TABLE IF NOT EXISTS campaigns (
 """
 
 
+INTERRUPTED = "the server stopped during the run"
+
+
 def now_iso() -> str:
     return datetime.now(UTC).isoformat(timespec="milliseconds")
 
@@ -70,7 +73,7 @@ class Catalog:
             db.execute(
                 "UPDATE runs SET status = 'interrupted', ended_at = ?, reason = ? "
                 "WHERE status = 'running'",
-                (now_iso(), "the server stopped during the run"),
+                (now_iso(), INTERRUPTED),
             )
             db.execute("UPDATE campaigns SET status = 'interrupted' WHERE status = 'running'")
         return ids
@@ -85,11 +88,14 @@ class Catalog:
                 (run_id, str(directory), now_iso(), campaign_id),
             )
 
-    def finish_run(self, run_id: str, status: str, reason: str, frames: int) -> None:
+    def finish_run(
+        self, run_id: str, status: str, reason: str, frames: int, ended_at: str | None = None
+    ) -> None:
+        """The run's outcome; it ended now, or at `ended_at` (ISO 8601) when recovered."""
         with self._transaction() as db:
             db.execute(
                 "UPDATE runs SET status = ?, reason = ?, frames = ?, ended_at = ? WHERE id = ?",
-                (status, reason, frames, now_iso(), run_id),
+                (status, reason, frames, ended_at or now_iso(), run_id),
             )
 
     def runs(self) -> list[dict[str, Any]]:

@@ -28,8 +28,8 @@ from app.loop.engine import Engine
 from app.loop.telemetry import Event, Message, Snapshot
 from app.rig import Rig, assemble
 from app.server.campaigns import Campaign, CampaignControl, CampaignRunner, ThreadedEngine
-from app.server.catalog import Catalog
-from app.server.recording import Recorder, mark_interrupted
+from app.server.catalog import INTERRUPTED, Catalog
+from app.server.recording import Recorder, mark_interrupted, recorded_extent
 
 log = logging.getLogger(__name__)
 
@@ -269,7 +269,10 @@ class Service:
         for run_id in self.catalog.recover():
             run = self.catalog.run(run_id)
             if run is not None:
-                mark_interrupted(Path(run["directory"]))
+                directory = Path(run["directory"])
+                frames, ended_at = recorded_extent(directory)
+                self.catalog.finish_run(run_id, "interrupted", INTERRUPTED, frames, ended_at)
+                mark_interrupted(directory, frames, ended_at)
         self.rig: Rig = assemble(config, pace=None if virtual_time else WallClock())
         try:
             if self.rig.twin is not None:

@@ -9,6 +9,7 @@ import signal
 import socket
 import subprocess
 import time
+from datetime import UTC, datetime
 
 import cv2
 import httpx
@@ -41,6 +42,7 @@ def test_kill_9_mid_run_then_restart_marks_it_interrupted_and_keeps_its_files(tm
             wait_for(lambda: len(list((run_dir / "video").glob("*.avi"))) >= 3)
     finally:
         kill_9(server)
+    restarted_at = datetime.now(UTC).isoformat()
     server = start_server(tmp_path, port)
     try:
         with httpx.Client(base_url=f"http://127.0.0.1:{port}/api/v1", timeout=10) as api:
@@ -52,6 +54,9 @@ def test_kill_9_mid_run_then_restart_marks_it_interrupted_and_keeps_its_files(tm
     assert run["header"]["outcome"] == "interrupted"
     rows = list(csv.reader((run_dir / "telemetry.csv").open()))
     complete = [r for r in rows[1:] if len(r) == len(rows[0])]
+    # the catalog and the header count what was kept, and end when it was written
+    assert run["frames"] == run["header"]["frames"] == len(complete)
+    assert run["started_at"] < run["ended_at"] == run["header"]["ended_at"] < restarted_at
     assert len(complete) >= len(rows) - 2  # at most the row being written is cut
     frames = [int(r[0]) for r in complete]
     assert frames == list(range(frames[0], frames[0] + len(frames)))  # none missing
