@@ -89,11 +89,10 @@ class Engine:
         self._failures, self._logged_at = 0, -math.inf  # failed steps, for a bounded log
         self._check_limits(config)  # a configuration beyond the limits does not start
 
-    def _check_limits(self, config: RigConfig) -> FieldSynthesis:
+    def _check_limits(self, config: RigConfig) -> None:
         synthesis = field_synthesis(config)
         self.rig.coils.limits.check(synthesis.waveform(self._worst_field(config)))
         self.rig.generator.limits.check(generator_settings(config.acoustic))
-        return synthesis
 
     # --- other threads ----------------------------------------------------------------------
 
@@ -292,8 +291,6 @@ class Engine:
             return self.mode
         if isinstance(command, EmergencyStop):
             self._event("emergency_stop", by=command.by)
-            if self.mode == Mode.FAULT:  # latched already: the button still switches all off
-                self._safe_outputs()
             self._enter_fault(f"emergency stop by {command.by}")
             return self.mode
         target = next_mode(self.mode, TRANSITION_OF[type(command)])
@@ -398,7 +395,11 @@ class Engine:
         self._transducer = settings
 
     def _enter_fault(self, cause: str) -> None:
+        """FAULT with `cause` latched and the outputs off. Already latched, the first cause
+        stays and the outputs are switched off again (whatever switched one on: an E-STOP
+        must always work, a generator turned on from its front panel goes off)."""
         if self.mode == Mode.FAULT:
+            self._safe_outputs()
             return
         log.error("FAULT at frame %d: %s", self.frame, cause)
         previous = self.mode

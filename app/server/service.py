@@ -156,7 +156,7 @@ class CampaignQueue:
 
     def submit(self, campaign: Campaign) -> str:
         """Its id; OverflowError when MAX_WAITING campaigns already wait."""
-        waiting = len(self.catalog.campaigns("queued")) + len(self.catalog.campaigns("paused"))
+        waiting = len(self._waiting())
         if waiting >= self.MAX_WAITING:
             raise OverflowError(
                 f"the campaign queue is full ({waiting} waiting); clear it or wait for them"
@@ -193,12 +193,16 @@ class CampaignQueue:
             self.catalog.update_campaign(campaign_id, status="aborted")
 
     def clear(self) -> int:
-        """Abort every waiting campaign (queued or paused, not the running one); how many."""
-        waiting = self.catalog.campaigns("queued") + self.catalog.campaigns("paused")
+        """Abort every waiting campaign (not the running one, even paused); how many."""
+        waiting = self._waiting()
         for record in waiting:
-            if record["id"] != self.active_id:
-                self.catalog.update_campaign(record["id"], status="aborted")
-        return len([r for r in waiting if r["id"] != self.active_id])
+            self.catalog.update_campaign(record["id"], status="aborted")
+        return len(waiting)
+
+    def _waiting(self) -> list[dict[str, Any]]:
+        """The campaigns queued or paused that are not the running one."""
+        records = self.catalog.campaigns("queued") + self.catalog.campaigns("paused")
+        return [r for r in records if r["id"] != self.active_id]
 
     def abort_active(self) -> None:
         if self.active_id is not None:

@@ -115,6 +115,7 @@ def panels(browser) -> Iterator[Panels]:
 def shoot(page: Page, name: str) -> Path:
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     path = ARTIFACTS / f"{name}.png"
+    page.evaluate("window.scrollTo(0, 0)")  # the sticky strip is drawn where the view is
     page.screenshot(path=path, full_page=True)
     return path
 

@@ -64,4 +64,4 @@ export const telemetryBus = {
 };
 
 // Counters for the bench (frames drawn, plot redraws) and the tests.
-export const stats = { videoFrames: 0, plotRedraws: 0, videoFrame: -1 };
+export const stats = { videoFrames: 0, plotRedraws: 0 };

@@ -105,7 +105,6 @@ export function Video() {
           if (view) drawOverlay(ctx, view, frames.get(frame), trail, store.state.target);
           label.current.textContent = `frame ${frame}`;
           stats.videoFrames += 1;
-          stats.videoFrame = frame;
         }
         bitmap.close();
       }

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from urllib.parse import urlsplit
 
 from fastapi import HTTPException, Request, WebSocket, status
+from starlette.requests import HTTPConnection
 
 from app.config import TokenConfig
 from app.server.api.schemas import Role
@@ -57,11 +58,12 @@ def service_of(request: Request | WebSocket) -> Service:
     return service
 
 
-def _bearer(request: Request | WebSocket) -> str | None:
-    header = request.headers.get("authorization", "")
+def presented_token(connection: HTTPConnection) -> str | None:
+    """The token a request or WebSocket presents: a Bearer header, else the token cookie."""
+    header = connection.headers.get("authorization", "")
     if header.lower().startswith("bearer "):
         return header[7:].strip()
-    return request.cookies.get(TOKEN_COOKIE)
+    return connection.cookies.get(TOKEN_COOKIE)
 
 
 def role(needed: Role) -> Callable[[Request], Awaitable[Caller]]:
@@ -69,7 +71,7 @@ def role(needed: Role) -> Callable[[Request], Awaitable[Caller]]:
 
     async def dependency(request: Request) -> Caller:
         access: Access = request.app.state.access
-        caller = access.caller(_bearer(request))
+        caller = access.caller(presented_token(request))
         if caller is None:
             raise HTTPException(
                 status.HTTP_401_UNAUTHORIZED,
@@ -98,6 +100,6 @@ def same_origin(headers: Mapping[str, str], allowed: Sequence[str]) -> bool:
 
 
 def websocket_caller(websocket: WebSocket) -> Caller | None:
-    token = _bearer(websocket) or websocket.query_params.get("token")
+    token = presented_token(websocket) or websocket.query_params.get("token")
     caller: Caller | None = websocket.app.state.access.caller(token)
     return caller

@@ -7,10 +7,11 @@ from __future__ import annotations
 
 import json
 from collections.abc import Awaitable, Callable, MutableMapping, Sequence
-from http.cookies import SimpleCookie
 from typing import Any
 
-from app.server.api.access import TOKEN_COOKIE, Access, same_origin
+from starlette.requests import HTTPConnection
+
+from app.server.api.access import Access, presented_token, same_origin
 
 Scope = MutableMapping[str, Any]
 Message = MutableMapping[str, Any]
@@ -39,11 +40,12 @@ class RequestGuard:
         if scope["type"] != "http" or scope["method"] not in WITH_BODY:
             await self.app(scope, receive, send)
             return
-        headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]}
+        connection = HTTPConnection(scope)  # its headers and cookies; the body is not read
+        headers = connection.headers
         if not same_origin(headers, self.origins):
             await _refuse(send, 403, "a request from another site's page")
             return
-        if not self.access.open and self.access.caller(_token(headers)) is None:
+        if not self.access.open and self.access.caller(presented_token(connection)) is None:
             await _refuse(send, 401, "a valid token is needed", {"www-authenticate": "Bearer"})
             return
         declared = headers.get("content-length", "")
@@ -71,19 +73,6 @@ class RequestGuard:
             return {"type": "http.request", "body": bytes(body), "more_body": False}
 
         await self.app(scope, replay, send)
-
-
-def _token(headers: dict[str, str]) -> str | None:
-    authorization = headers.get("authorization", "")
-    if authorization.lower().startswith("bearer "):
-        return authorization[7:].strip()
-    cookies = SimpleCookie()
-    try:
-        cookies.load(headers.get("cookie", ""))
-    except Exception:  # a malformed cookie header is no token
-        return None
-    morsel = cookies.get(TOKEN_COOKIE)
-    return None if morsel is None else morsel.value
 
 
 async def _refuse(

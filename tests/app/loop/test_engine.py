@@ -6,7 +6,16 @@ import pytest
 
 from app.config import AcousticConfig, DriveConfig, RigConfig
 from app.limits import LimitViolationError
-from app.loop.commands import AcousticOff, AcousticOn, Configure, Initialize, Reset, Start, Stop
+from app.loop.commands import (
+    AcousticOff,
+    AcousticOn,
+    Configure,
+    EmergencyStop,
+    Initialize,
+    Reset,
+    Start,
+    Stop,
+)
 from app.loop.control import FixedTarget
 from app.loop.engine import Engine
 from app.loop.modes import Mode, TransitionRefusedError
@@ -249,3 +258,16 @@ def test_a_waveform_changed_behind_the_engines_back_in_acoustic_is_a_fault(engin
     assert snapshots[-1].mode == Mode.FAULT
     assert "waveform changed by itself" in engine.fault
     assert not engine.rig.simulated_generator.output.output_on
+
+
+def test_in_fault_a_generator_switched_on_goes_off_again_and_the_first_cause_stays(engine):
+    engine.submit(EmergencyStop("test"))
+    engine.step()
+    assert engine.fault == "emergency stop by test"
+    generator = engine.rig.simulated_generator
+    for command in ("BURS:STAT OFF", "VOLT 1", "OUTP ON"):
+        generator.execute(command)
+    snapshots = [engine.step() for _ in range(31)]  # read back once a second
+    assert snapshots[-1].mode == Mode.FAULT
+    assert not generator.output.output_on
+    assert engine.fault == "emergency stop by test"
