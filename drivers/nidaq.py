@@ -20,6 +20,7 @@ from typing import Any
 
 import nidaqmx
 import nidaqmx.errors
+import nidaqmx.system
 import numpy as np
 from nidaqmx.constants import AcquisitionType, RegenerationMode
 from nidaqmx.stream_writers import AnalogMultiChannelWriter
@@ -34,9 +35,9 @@ INSTALL_HINT = (
 )
 
 
-def grpc_task_factory(address: str) -> tuple[Callable[[], Any], Callable[[], None]]:
-    """Tasks on an NI gRPC Device Server at `address` ("host:port"), through nidaqmx's gRPC
-    interpreter, and the closer of their channel. Large writes need a raised message limit."""
+def grpc_session(address: str) -> tuple[nidaqmx.GrpcSessionOptions, Callable[[], None]]:
+    """nidaqmx's session options for an NI gRPC Device Server at `address` ("host:port"), and
+    the closer of their channel. Large writes need a raised message limit."""
     import grpc  # nidaqmx's `grpc` extra
 
     limit = 256 * 1024 * 1024
@@ -47,8 +48,33 @@ def grpc_task_factory(address: str) -> tuple[Callable[[], Any], Callable[[], Non
             ("grpc.max_receive_message_length", limit),
         ],
     )
-    options = nidaqmx.GrpcSessionOptions(channel, "")  # "": a new session for every task
-    return functools.partial(nidaqmx.Task, grpc_options=options), channel.close
+    return nidaqmx.GrpcSessionOptions(channel, ""), channel.close  # "": a session per task
+
+
+def grpc_task_factory(address: str) -> tuple[Callable[[], Any], Callable[[], None]]:
+    """Tasks on an NI gRPC Device Server at `address`, and the closer of their channel."""
+    options, close = grpc_session(address)
+    return functools.partial(nidaqmx.Task, grpc_options=options), close
+
+
+def write_zero_volts(
+    task_factory: Callable[[], Any], physical_channels: Sequence[str], range_v: float
+) -> None:
+    """0 V on every channel now, by an on-demand write from a fresh task (nidaqmx's errors
+    are raised: a caller that can do nothing more suppresses them)."""
+    task = task_factory()
+    try:
+        for channel in physical_channels:
+            task.ao_channels.add_ao_voltage_chan(channel, min_val=-range_v, max_val=range_v)
+        task.write([0.0] * len(physical_channels), auto_start=True)
+    finally:
+        with contextlib.suppress(nidaqmx.errors.Error):
+            task.close()
+
+
+def reset_device(device: str, grpc_options: nidaqmx.GrpcSessionOptions | None = None) -> None:
+    """Abort every task on the device and return its outputs to 0 V (DAQmx Reset Device)."""
+    nidaqmx.system.Device(device, grpc_options=grpc_options).reset_device()
 
 
 class NidaqCoilOutput:
@@ -63,6 +89,7 @@ class NidaqCoilOutput:
         range_v: float = 10.0,
         task_factory: Callable[[], Any] = nidaqmx.Task,
         writer_factory: Callable[..., Any] = AnalogMultiChannelWriter,
+        after_write: Callable[[], None] = lambda: None,
     ) -> None:
         if len(channels) != 3:
             raise ValueError(f"the coil output needs three channels, got {list(channels)}")
@@ -74,6 +101,7 @@ class NidaqCoilOutput:
         self.range_v = range_v
         self._task_factory = task_factory
         self._writer_factory = writer_factory
+        self._after_write = after_write  # a heartbeat: each chunk reached the device
         self._lock = threading.Lock()
         self._sines = PhaseContinuousSines()
         self._requested = CoilWaveform()
@@ -164,6 +192,7 @@ class NidaqCoilOutput:
             except nidaqmx.errors.Error as error:
                 self._fail(error)
                 return
+            self._after_write()
 
     def _next_chunk(self) -> NDArray[np.float64]:
         """The next chunk of samples (3, n), with whatever waveform is requested now."""
@@ -219,16 +248,6 @@ class NidaqCoilOutput:
         self._write_zero_on_demand()
 
     def _write_zero_on_demand(self) -> None:
-        try:
-            task = self._task_factory()
-        except nidaqmx.errors.Error:
-            return  # no driver or no device: nothing can be written
-        # If the device is gone, the amplifiers see no set-point either way.
+        # No driver, or the device gone: the amplifiers see no set-point either way.
         with contextlib.suppress(nidaqmx.errors.Error):
-            for channel in self.physical_channels:
-                task.ao_channels.add_ao_voltage_chan(
-                    channel, min_val=-self.range_v, max_val=self.range_v
-                )
-            task.write([0.0, 0.0, 0.0], auto_start=True)
-        with contextlib.suppress(nidaqmx.errors.Error):
-            task.close()
+            write_zero_volts(self._task_factory, self.physical_channels, self.range_v)
