@@ -46,7 +46,7 @@ class CoilsConfig(Model):
     # simulated: "model", the in-process coil output (fast); "daqmx-grpc", the real driver and
     # nidaqmx over gRPC to a simulated NI-DAQmx device that feeds the amplifier model and twin
     backend: Literal["model", "daqmx-grpc"] = "model"
-    # daqmx-grpc: where the simulated device listens ("" a free loopback port); not simulated:
+    # daqmx-grpc: where the simulated device listens ("" a private Unix socket); not simulated:
     # an NI gRPC Device Server in front of the real DAQ ("" the local NI-DAQmx driver)
     grpc_address: str = ""
     device_model: Literal["PCIe-6738", "PCI-6259"] = "PCIe-6738"  # daqmx-grpc
@@ -255,6 +255,17 @@ class EngineConfig(Model):
         5.0  # entering a steering mode: time to the first fix (hover field on)
     )
     reached_updates: Annotated[int, Field(gt=0, le=10_000)] = 5  # the lab waited 5 iterations
+    # fault injection for the supervisor's tests: the engine thread blocks for good this long
+    # after ACOUSTIC begins (never set on a rig)
+    stall_after_acoustic_s: Annotated[float, Field(ge=0, le=3600)] | None = None
+
+
+class SupervisorConfig(Model):
+    """The process that outlives the server (`helixlab serve` without --no-supervisor)."""
+
+    # the engine's steps may stop this long before the server counts as hung: above its
+    # slowest step (a generator read-back, the camera's frame timeout), below 1 s
+    engine_timeout_s: Annotated[float, Field(ge=0.1, le=60)] = 0.5
 
 
 class TokenConfig(Model):
@@ -298,6 +309,7 @@ class RigConfig(Model):
     acoustic: AcousticConfig = AcousticConfig()
     engine: EngineConfig = EngineConfig()
     server: ServerConfig = ServerConfig()
+    supervisor: SupervisorConfig = SupervisorConfig()
 
     @model_validator(mode="after")
     def _regions_fit_the_image(self) -> RigConfig:

@@ -11,8 +11,11 @@ from __future__ import annotations
 
 import contextlib
 import math
+import shutil
+import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -32,7 +35,7 @@ from simulators.daqmx_grpc.device import DeviceFault, SimulatedDaqmx, SteppedTim
 from simulators.daqmx_grpc.feed import TwinFeed
 from simulators.daqmx_grpc.server import DaqmxServer
 from simulators.renderer import CameraLayout, RenderStyle
-from simulators.scpi_server import ScpiServer
+from simulators.scpi_server import ScpiServer, peer_in_this_process
 from simulators.transducer import AcousticChain
 from simulators.twin.channel import Channel
 from simulators.twin.coils import CoilSet, HelmholtzPair
@@ -167,8 +170,15 @@ class Rig:
         self.close()
 
 
-def assemble(config: RigConfig, pace: Callable[[float], None] | None = None) -> Rig:
-    """Open every instrument, guarded; on any failure, close what was opened and re-raise."""
+def assemble(
+    config: RigConfig,
+    pace: Callable[[float], None] | None = None,
+    after_coil_write: Callable[[], None] | None = None,
+) -> Rig:
+    """Open every instrument, guarded; on any failure, close what was opened and re-raise.
+
+    `after_coil_write` is the supervisor's heartbeat, called after each chunk the NI coil output
+    streams (the in-process model has no stream: `Rig.simulated_coils` says so)."""
     opened = contextlib.ExitStack()
     try:
         needs_twin = config.coils.simulated or config.camera.backend == "simulated"
@@ -184,7 +194,7 @@ def assemble(config: RigConfig, pace: Callable[[float], None] | None = None) -> 
             if twin is None:
                 raise AssertionError("a simulated DAQ device needs the twin")
             daqmx, feed, address = _simulated_daqmx(config, twin, opened)
-        output = _coil_output(config, twin, address, opened)
+        output = _coil_output(config, twin, address, opened, after_coil_write)
         coils = GuardedCoilOutput(output, coil_limits(config))
         coils.start()
         opened.callback(coils.stop)
@@ -195,7 +205,9 @@ def assemble(config: RigConfig, pace: Callable[[float], None] | None = None) -> 
         resource = config.generator.visa_resource
         if config.generator.simulated:
             simulated_generator = SimulatedGenerator()
-            server = ScpiServer(simulated_generator, port=0).start()
+            # on loopback, for the real driver over pyvisa; nobody else may connect
+            server = ScpiServer(simulated_generator, port=0, accept=peer_in_this_process)
+            server.start()
             opened.callback(server.stop)
             resource = server.visa_resource
         driver = Agilent33220A(
@@ -236,8 +248,14 @@ def _simulated_daqmx(
     daqmx = SimulatedDaqmx(
         {d.device: DEVICE_MODELS[c.device_model]}, SteppedTime(twin.state.time_s)
     )
-    host, _, port = (c.grpc_address or "127.0.0.1:0").rpartition(":")
-    server = DaqmxServer(daqmx, host or "127.0.0.1", int(port or 0)).start()
+    if c.grpc_address:  # asked for on the network (to reach it from elsewhere)
+        host, _, port = c.grpc_address.rpartition(":")
+        server = DaqmxServer(daqmx, host or "127.0.0.1", int(port or 0))
+    else:  # a private socket: only this user can reach it, and no TCP port is open
+        private = Path(tempfile.mkdtemp(prefix="helixlab-daqmx-"))  # mode 0700
+        opened.callback(shutil.rmtree, private, ignore_errors=True)
+        server = DaqmxServer(daqmx, unix_socket=private / "daqmx.sock")
+    server.start()
     opened.callback(server.stop)
     feed = TwinFeed(
         daqmx,
@@ -252,7 +270,11 @@ def _simulated_daqmx(
 
 
 def _coil_output(
-    config: RigConfig, twin: Twin | None, grpc_address: str, opened: contextlib.ExitStack
+    config: RigConfig,
+    twin: Twin | None,
+    grpc_address: str,
+    opened: contextlib.ExitStack,
+    after_write: Callable[[], None] | None,
 ) -> CoilOutput:
     d, c = config.daq, config.coils
     if c.simulated and c.backend == "model":
@@ -265,6 +287,8 @@ def _coil_output(
     from drivers.nidaq import NidaqCoilOutput, grpc_task_factory  # nidaqmx: not in every rig
 
     settings: dict[str, Any] = {}
+    if after_write is not None:
+        settings["after_write"] = after_write
     if grpc_address:
         factory, close_channel = grpc_task_factory(grpc_address)
         opened.callback(close_channel)

@@ -1,6 +1,10 @@
 """`helixlab serve` as a process on a free loopback port, for the tests that need a real server
-(kill -9, SIGTERM, the browser panel). Started as a user starts it; stopped by its PID."""
+(kill -9, SIGTERM, the browser panel). Started as a user starts it; stopped by its PID.
 
+Without a supervisor unless asked (`supervised=True`): most tests are about the server
+itself, and one process fewer starts faster on two cores."""
+
+import re
 import signal
 import socket
 import subprocess
@@ -20,13 +24,21 @@ def free_port() -> int:
 
 
 def start_server(
-    data_dir: Path, port: int, *, virtual_time: bool = True, config: Path | None = None
+    data_dir: Path,
+    port: int,
+    *,
+    virtual_time: bool = True,
+    config: Path | None = None,
+    supervised: bool = False,
 ) -> subprocess.Popen:
     """The server, once it answers (AssertionError with its log otherwise). Its stderr goes to a
-    file, `server.log_path`, not a pipe: a pipe nobody reads would block a chatty server."""
+    file, `server.log_path`, not a pipe: a pipe nobody reads would block a chatty server.
+    Supervised, the process returned is the supervisor's; `server_pid(it)` is the server's."""
     arguments = ["serve", "--data-dir", str(data_dir), "--port", str(port)]
     if virtual_time:
         arguments.append("--virtual-time")
+    if not supervised:
+        arguments.append("--no-supervisor")
     if config is not None:
         arguments += ["--config", str(config)]
     with tempfile.NamedTemporaryFile(prefix="helixlab-serve-", suffix=".log", delete=False) as log:
@@ -43,6 +55,13 @@ def start_server(
             time.sleep(0.2)
     server.kill()
     raise AssertionError("the server did not come up")
+
+
+def server_pid(supervisor: subprocess.Popen) -> int:
+    """The supervised server's PID, as the supervisor announced it."""
+    found = re.search(r"server pid (\d+)", supervisor.log_path.read_text())
+    assert found, supervisor.log_path.read_text()
+    return int(found.group(1))
 
 
 def stop_server(server: subprocess.Popen) -> int:

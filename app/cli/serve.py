@@ -5,11 +5,17 @@ in-process on loopback). Runs are recorded under the data root: --data-dir, else
 $HELIXLAB_DATA_DIR, else $XDG_DATA_HOME/helixlab (~/.local/share/helixlab). On any address
 but loopback it refuses to start unless the configuration has access tokens. All outputs are
 zero and off at start-up and at shutdown (Ctrl-C, SIGTERM).
+
+The server runs as the child of a small supervisor: when the server dies or hangs (no
+heartbeat from the coil output, an engine that stops stepping), the supervisor kills it,
+switches the generator's output off and writes 0 V on the coils through its own
+connections, and records that in the run. --no-supervisor serves without one (development).
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import ipaddress
 import os
 import socket
@@ -35,6 +41,11 @@ def register(commands: Any) -> None:
     p.add_argument("--data-dir", type=Path, help="where runs and the catalog are kept")
     p.add_argument(
         "--virtual-time", action="store_true", help="simulation as fast as the CPU allows (tests)"
+    )
+    p.add_argument(
+        "--no-supervisor",
+        action="store_true",
+        help="no supervisor process: nothing makes the outputs safe if the server dies",
     )
     p.set_defaults(handler=run)
 
@@ -80,6 +91,17 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+def server_command(args: argparse.Namespace, root: Path) -> list[str]:
+    """The supervised server: this command, as given, without a supervisor of its own."""
+    command = [sys.executable, "-m", "app.cli", "serve", "--no-supervisor"]
+    command += ["--host", args.host, "--port", str(args.port), "--data-dir", str(root.resolve())]
+    if args.config is not None:
+        command += ["--config", str(args.config.resolve())]
+    if args.virtual_time:
+        command.append("--virtual-time")
+    return command
+
+
 def run(args: argparse.Namespace) -> int:
     config = load_config(args.config)
     if not is_loopback(args.host) and not config.server.tokens:
@@ -94,8 +116,18 @@ def run(args: argparse.Namespace) -> int:
 
     root = usable_data_root(data_root(args.data_dir))
     check_port(args.host, args.port)
+    if not args.no_supervisor:
+        from app.supervisor.process import supervise
+
+        return supervise(server_command(args, root), config, root)
     note("starting the rig (the first run on a machine compiles the twin, about 20 s)")
-    service = Service(config, root, virtual_time=args.virtual_time)
+    from app.supervisor.heartbeat import HeartbeatSender
+
+    heartbeat = HeartbeatSender.from_environment()
+    service = Service(config, root, virtual_time=args.virtual_time, heartbeat=heartbeat)
+    # What start-up made (the twin, compiled code, the app) lives as long as the process: kept
+    # out of the collector, a full collection stays short, and with it the heartbeat's gaps.
+    gc.freeze()
     print(
         f"helixlab: serving on http://{args.host}:{args.port} (docs at /docs); data in {root}",
         file=sys.stderr,

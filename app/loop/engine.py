@@ -56,6 +56,7 @@ from drivers.base import Frame, GeneratorSettings, InstrumentError
 log = logging.getLogger(__name__)
 MM = 1e-3
 STEERING_MODES = (Mode.INITIALIZE, Mode.START, Mode.ACOUSTIC)
+GRAB_TIMEOUT_S = 0.2  # a camera that stops is a fault well within the supervisor's patience
 
 
 class Engine:
@@ -87,6 +88,8 @@ class Engine:
         self._latest: Frame | None = None  # the last frame grabbed, to prove vision settings on
         self._good_config = config  # the settings the last whole step ran with
         self._failures, self._logged_at = 0, -math.inf  # failed steps, for a bounded log
+        self.steps = 0  # run by `run()`, failed or not: the supervisor's sign of life
+        self._stall_at_s = math.inf  # fault injection (engine.stall_after_acoustic_s)
         self._check_limits(config)  # a configuration beyond the limits does not start
 
     def _check_limits(self, config: RigConfig) -> None:
@@ -119,6 +122,7 @@ class Engine:
                     self._step_failed(error)
                     self._apply_commands()
                     time.sleep(self._period_s)  # a failing step must not spin the CPU
+                self.steps += 1
         finally:
             self._safe_outputs()
             self._event("shutdown", transducer="off", coils="zero")
@@ -156,7 +160,7 @@ class Engine:
 
     def step(self) -> Snapshot:
         try:
-            frame = self.rig.camera.grab(timeout_s=max(1.0, 5 * self._period_s))
+            frame = self.rig.camera.grab(timeout_s=max(GRAB_TIMEOUT_S, 5 * self._period_s))
         except InstrumentError as error:
             self._apply_commands()
             self._enter_fault(f"camera: {error}")
@@ -181,6 +185,8 @@ class Engine:
             seen, error_mm, time.perf_counter() - in_hand, frame.image
         )
         self._good_config = in_force  # a whole step ran with these settings
+        if self.time_s >= self._stall_at_s:
+            threading.Event().wait()  # injected: blocked for good, as a deadlock would
         return snapshot
 
     def _control(self, seen: Estimate) -> Vector | None:
@@ -387,6 +393,9 @@ class Engine:
             self._transducer = None
         if target == Mode.ACOUSTIC:
             self._switch_transducer_on()
+            stall_s = self._config.engine.stall_after_acoustic_s
+            if stall_s is not None:
+                self._stall_at_s = self.time_s + stall_s
         self._event("mode", previous=previous.value, mode=target.value, reason=reason, **detail)
 
     def _switch_transducer_on(self) -> None:

@@ -33,7 +33,8 @@ import numpy as np
 
 from app.loop.modes import Mode
 from app.loop.telemetry import Event, Message, Snapshot
-from app.server.catalog import INTERRUPTED, Catalog, now_iso
+from app.server.catalog import Catalog, now_iso
+from app.server.recovery import event_line
 
 log = logging.getLogger(__name__)
 TELEMETRY_COLUMNS = [
@@ -178,11 +179,7 @@ class Run:
         self._segment.write(image)
 
     def event(self, event: Event) -> None:
-        line = json.dumps(
-            {"frame": event.frame, "time_s": event.time_s, "kind": event.kind, **event.detail},
-            default=str,
-        )
-        self._events.write(line + "\n")
+        self._events.write(event_line(event.frame, event.time_s, event.kind, event.detail))
         self._events.flush()
         os.fsync(self._events.fileno())
 
@@ -277,37 +274,3 @@ class Recorder:
         run, self.active = self.active, None
         run.close(status, reason)
         self.catalog.finish_run(run.id, status, reason, run.frames)
-
-
-def recorded_extent(directory: Path) -> tuple[int, str | None]:
-    """What a run that was cut short holds: its complete telemetry rows (one per frame), and
-    when the last was written (ISO 8601), from the table itself."""
-    path = directory / "telemetry.csv"
-    try:
-        with path.open(newline="") as table:
-            rows = csv.reader(table)
-            header = next(rows, [])
-            frames = sum(1 for row in rows if len(row) == len(header))
-        ended = datetime.fromtimestamp(path.stat().st_mtime, UTC)
-    except OSError:
-        return 0, None
-    return frames, ended.isoformat(timespec="milliseconds")
-
-
-def mark_interrupted(directory: Path, frames: int, ended_at: str | None) -> None:
-    """After a crash: the run's header says so, with the frames it holds and when it ended;
-    everything else stays as written."""
-    path = directory / "run.json"
-    try:
-        header = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
-        return  # killed before its header was complete: the catalog still says interrupted
-    header.update(
-        outcome="interrupted",
-        outcome_reason=INTERRUPTED,
-        frames=frames,
-        ended_at=ended_at,
-    )
-    temporary = directory / "run.json.tmp"
-    temporary.write_text(json.dumps(header, indent=2, default=str))
-    os.replace(temporary, path)

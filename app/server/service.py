@@ -28,8 +28,10 @@ from app.loop.engine import Engine
 from app.loop.telemetry import Event, Message, Snapshot
 from app.rig import Rig, assemble
 from app.server.campaigns import Campaign, CampaignControl, CampaignRunner, ThreadedEngine
-from app.server.catalog import INTERRUPTED, Catalog
-from app.server.recording import Recorder, mark_interrupted, recorded_extent
+from app.server.catalog import Catalog
+from app.server.recording import Recorder
+from app.server.recovery import recover_runs
+from app.supervisor.heartbeat import HeartbeatSender
 
 log = logging.getLogger(__name__)
 
@@ -266,18 +268,22 @@ class CampaignQueue:
 
 
 class Service:
-    def __init__(self, config: RigConfig, data_root: Path, *, virtual_time: bool = False) -> None:
+    def __init__(
+        self,
+        config: RigConfig,
+        data_root: Path,
+        *,
+        virtual_time: bool = False,
+        heartbeat: HeartbeatSender | None = None,
+    ) -> None:
         self.config = config
         self.data_root = data_root
+        self.heartbeat = heartbeat
         self.catalog = Catalog(data_root / "catalog.sqlite")
-        for run_id in self.catalog.recover():
-            run = self.catalog.run(run_id)
-            if run is not None:
-                directory = Path(run["directory"])
-                frames, ended_at = recorded_extent(directory)
-                self.catalog.finish_run(run_id, "interrupted", INTERRUPTED, frames, ended_at)
-                mark_interrupted(directory, frames, ended_at)
-        self.rig: Rig = assemble(config, pace=None if virtual_time else WallClock())
+        recover_runs(self.catalog)
+        beat = None if heartbeat is None else heartbeat.beat
+        pace = None if virtual_time else WallClock()
+        self.rig: Rig = assemble(config, pace=pace, after_coil_write=beat)
         try:
             if self.rig.twin is not None:
                 self.rig.twin.warm_up()  # compile (once per machine) before taking requests
@@ -296,9 +302,20 @@ class Service:
             self.campaigns = CampaignQueue(self.catalog, self.engine, self.recorder)
             self._thread = threading.Thread(target=self.engine.run, name="engine", daemon=True)
             self._thread.start()
+            if heartbeat is not None:
+                self._supervised_by(heartbeat)
         except BaseException:
             self.rig.close()
             raise
+
+    def _supervised_by(self, heartbeat: HeartbeatSender) -> None:
+        """Beats carry the engine's steps; the in-process model coil output, which has no
+        stream of its own, beats with each step."""
+        engine = self.engine
+        heartbeat.engine_steps = lambda: engine.steps
+        if self.rig.simulated_coils is not None:
+            engine.subscribe(lambda m: heartbeat.beat() if isinstance(m, Snapshot) else None)
+        heartbeat.hello(self.rig.coils.update_latency_s)
 
     def command(self, command: Command) -> Future[Any]:
         return self.engine.submit(command)
@@ -314,6 +331,8 @@ class Service:
     def make_safe(self, reason: str, timeout_s: float = 1.0) -> None:
         """Outputs off now, before anything else of a shutdown: by the engine if it answers
         within `timeout_s`, else through the drivers from this thread."""
+        if self.heartbeat is not None:
+            self.heartbeat.stopping()
         self.campaigns.abort_active()
         try:
             self.engine.submit(Stop(f"{reason}: outputs off first")).result(timeout=timeout_s)

@@ -1,0 +1,80 @@
+"""Outputs made safe from outside the server, through connections of the supervisor's own,
+opened only once the server is dead (it never holds a task on the server's channels).
+
+Each output is tried whatever became of the others, and what was done is said in words for
+the run's event log. Instruments simulated inside the server's process ended with it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+
+from app.config import RigConfig
+from drivers.agilent33220a import Agilent33220A
+from drivers.base import InstrumentError
+
+GENERATOR_TIMEOUT_S = 0.5  # a generator that answers at all answers within milliseconds
+
+
+def make_outputs_safe(config: RigConfig) -> list[str]:
+    """Generator output off, then coils to 0 V; what was done (or why it could not be)."""
+    return [_generator_off(config), _coils_to_zero(config)]
+
+
+def _generator_off(config: RigConfig) -> str:
+    if config.generator.simulated:
+        return "generator: simulated in the server's process, ended with it"
+    g = config.generator
+    driver = Agilent33220A(
+        g.visa_resource, load_ohm=g.load_ohm, timeout_s=min(g.timeout_s, GENERATOR_TIMEOUT_S)
+    )
+    try:
+        driver.open()  # *CLS, OUTP OFF, then the known state
+        if driver.read_settings().output_on:
+            return f"generator at {g.visa_resource}: OUTPUT STILL ON after OUTP OFF"
+        return f"generator at {g.visa_resource}: output off (read back)"
+    except InstrumentError as error:
+        return f"generator at {g.visa_resource}: COULD NOT switch off: {error}"
+    finally:
+        with contextlib.suppress(InstrumentError):
+            driver.close()
+
+
+def _coils_to_zero(config: RigConfig) -> str:
+    c, d = config.coils, config.daq
+    if c.simulated:
+        return "coils: simulated in the server's process, ended with it"
+    import nidaqmx
+    import nidaqmx.errors
+
+    from drivers.nidaq import grpc_session, reset_device, write_zero_volts
+
+    where = f"{d.device} via {c.grpc_address}" if c.grpc_address else d.device
+    channels = [f"{d.device}/{a.daq_channel}" for a in c.axes]
+    options, close = grpc_session(c.grpc_address) if c.grpc_address else (None, _nothing)
+    try:
+        try:
+            write_zero_volts(lambda: nidaqmx.Task(grpc_options=options), channels, d.range_v)
+            return f"coils: 0 V written on {', '.join(channels)} ({where})"
+        except nidaqmx.errors.Error as error:
+            first = f"{error}".splitlines()[0]
+        try:
+            reset_device(d.device, options)
+            return f"coils: {where} reset to 0 V (a fresh task could not write: {first})"
+        except nidaqmx.errors.Error as error:
+            return f"coils: COULD NOT zero {where}: {first}; reset: {error}"
+    finally:
+        close()
+
+
+def _nothing() -> None:
+    pass
+
+
+def preload(config: RigConfig) -> None:
+    """Import the vendor libraries now, so that making safe does not wait for them later."""
+    if not config.coils.simulated:
+        import drivers.nidaq  # noqa: F401
+
+        if config.coils.grpc_address:
+            import grpc  # noqa: F401
