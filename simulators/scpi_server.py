@@ -1,6 +1,9 @@
 """A TCP server that puts a simulated SCPI instrument on the network, like the raw socket
 (port 5025) of a LAN instrument: one program message per line, answers on one line.
 
+`accept` decides who may connect (every client by default); `peer_in_this_process` admits only
+the process that serves, for a simulator that stands in for an instrument of the rig itself.
+
 Fault injection for reliability tests: `disconnect()` drops every connection and refuses new
 ones (an unplugged instrument), `freeze()` keeps connections but answers nothing (queries time
 out), `restore()` ends either. Errors the instrument itself reports are injected on the
@@ -10,13 +13,17 @@ instrument (`push_error`).
 from __future__ import annotations
 
 import contextlib
+import logging
+import os
 import socket
 import socketserver
 import threading
-from typing import Protocol
+from collections.abc import Callable
+from typing import Any, Protocol
 
 from simulators.scpi import INPUT_BUFFER_OVERRUN
 
+log = logging.getLogger(__name__)
 POLL_S = 0.05  # how soon `stop` takes effect
 MAX_LINE_BYTES = 1024 * 1024  # a 64 k-point arbitrary waveform in ASCII fits; longer overruns
 
@@ -63,13 +70,25 @@ class _Server(socketserver.ThreadingTCPServer):
     daemon_threads = True
     allow_reuse_address = True
 
-    def __init__(self, address: tuple[str, int], instrument: Instrument) -> None:
+    def __init__(
+        self,
+        address: tuple[str, int],
+        instrument: Instrument,
+        accept: Callable[[tuple[str, int]], bool],
+    ) -> None:
         super().__init__(address, _Handler)
         self.instrument = instrument
+        self.accept = accept
         self.disconnected = threading.Event()
         self.frozen = threading.Event()
         self._clients: set[socket.socket] = set()
         self._lock = threading.Lock()
+
+    def verify_request(self, request: Any, client_address: Any) -> bool:
+        if self.accept(client_address):
+            return True
+        log.warning("SCPI simulator: refused a connection from %s:%s", *client_address[:2])
+        return False
 
     def track(self, client: socket.socket, add: bool) -> None:
         with self._lock:
@@ -84,12 +103,41 @@ class _Server(socketserver.ThreadingTCPServer):
             client.close()
 
 
+def peer_in_this_process(address: tuple[str, int]) -> bool:
+    """Whether the loopback TCP connection from `address` was opened by this very process:
+    on Linux, the peer socket's inode (in /proc/net/tcp) is one of this process's descriptors.
+    Where /proc is missing, nothing can be checked and every client is admitted."""
+    if not os.path.isdir("/proc/self/fd"):
+        return True
+    ours = set()
+    for fd in os.listdir("/proc/self/fd"):
+        with contextlib.suppress(OSError):  # closed meanwhile
+            link = os.readlink(f"/proc/self/fd/{fd}")
+            if link.startswith("socket:["):
+                ours.add(link[len("socket:[") : -1])
+    local_port = f":{address[1]:04X}"
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        with contextlib.suppress(OSError), open(table) as rows:
+            next(rows)  # the header
+            for row in rows:
+                fields = row.split()
+                if fields[1].endswith(local_port) and fields[9] in ours:
+                    return True
+    return False
+
+
 class ScpiServer:
     """Serve `instrument` on host:port (port 0 picks a free one); a context manager."""
 
-    def __init__(self, instrument: Instrument, host: str = "127.0.0.1", port: int = 5025) -> None:
+    def __init__(
+        self,
+        instrument: Instrument,
+        host: str = "127.0.0.1",
+        port: int = 5025,
+        accept: Callable[[tuple[str, int]], bool] = lambda _: True,
+    ) -> None:
         self.instrument = instrument
-        self._server = _Server((host, port), instrument)
+        self._server = _Server((host, port), instrument, accept)
         self._thread = threading.Thread(target=self.serve_forever, name="scpi-server", daemon=True)
 
     @property

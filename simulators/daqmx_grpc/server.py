@@ -456,12 +456,21 @@ for _name in _RPCS:
 
 
 class DaqmxServer:
-    """The servicer on a gRPC server: `start()` returns the port it listens on."""
+    """The servicer on a gRPC server, on host:port (0: a free one) or, given `unix_socket`, on
+    that Unix-domain socket instead (no TCP port: only who may open the file can connect)."""
 
-    def __init__(self, daqmx: SimulatedDaqmx, host: str = "127.0.0.1", port: int = 0) -> None:
+    def __init__(
+        self,
+        daqmx: SimulatedDaqmx,
+        host: str = "127.0.0.1",
+        port: int = 0,
+        *,
+        unix_socket: Path | None = None,
+    ) -> None:
         self.daqmx = daqmx
         self.host = host
         self.port = port
+        self.unix_socket = unix_socket
         self._server: grpc.Server | None = None
 
     def start(self) -> DaqmxServer:
@@ -471,13 +480,19 @@ class DaqmxServer:
         ]
         server = grpc.server(futures.ThreadPoolExecutor(max_workers=16), options=options)
         nidaqmx_pb2_grpc.add_NiDAQmxServicer_to_server(DaqmxServicer(self.daqmx), server)
-        self.port = server.add_insecure_port(f"{self.host}:{self.port}")
+        if self.unix_socket is not None:
+            server.add_insecure_port(f"unix:{self.unix_socket}")
+        else:
+            self.port = server.add_insecure_port(f"{self.host}:{self.port}")
         server.start()
         self._server = server
         return self
 
     @property
     def address(self) -> str:
+        """For `grpc.insecure_channel`: "host:port" or "unix:/path"."""
+        if self.unix_socket is not None:
+            return f"unix:{self.unix_socket}"
         return f"{self.host}:{self.port}"
 
     def stop(self, grace_s: float = 1.0) -> None:
