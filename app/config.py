@@ -280,6 +280,8 @@ class ServerConfig(Model):
     tokens: list[TokenConfig] = []
     cors_origins: list[str] = []  # closed by default
     video_segment_s: Positive = 2.0  # a kill loses at most this much video
+    # below this, a run ends in FAULT (checked once a second); at start-up: read-only
+    min_free_disk_mb: Annotated[float, Field(ge=0)] = 50.0
 
 
 class LimitsConfig(Model):

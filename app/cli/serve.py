@@ -133,5 +133,11 @@ def run(args: argparse.Namespace) -> int:
         file=sys.stderr,
         flush=True,
     )
+    if service.read_only is not None:
+        print(
+            f"helixlab: READ-ONLY, nothing will be recorded: {service.read_only}",
+            file=sys.stderr,
+            flush=True,
+        )
     SafeServer(create_app(service), service, host=args.host, port=args.port).run()
     return 0

@@ -57,6 +57,14 @@ class EmergencyStop:
 
 
 @dataclass(frozen=True)
+class ExternalFault:
+    """A fault found outside the loop (the data disk full): FAULT with the outputs off and
+    `cause` latched, as for an instrument's."""
+
+    cause: str
+
+
+@dataclass(frozen=True)
 class Configure:
     """New settings; each is checked against the limits before it replaces the old."""
 
@@ -75,7 +83,16 @@ class Note:
 
 
 Command = (
-    Initialize | Start | AcousticOn | AcousticOff | Stop | Reset | EmergencyStop | Configure | Note
+    Initialize
+    | Start
+    | AcousticOn
+    | AcousticOff
+    | Stop
+    | Reset
+    | EmergencyStop
+    | ExternalFault
+    | Configure
+    | Note
 )
 TRANSITION_OF: dict[type, Transition] = {
     Initialize: Transition.INITIALIZE,

@@ -33,6 +33,7 @@ from app.loop.commands import (
     Command,
     Configure,
     EmergencyStop,
+    ExternalFault,
     Initialize,
     Note,
     Reset,
@@ -298,6 +299,9 @@ class Engine:
         if isinstance(command, EmergencyStop):
             self._event("emergency_stop", by=command.by)
             self._enter_fault(f"emergency stop by {command.by}")
+            return self.mode
+        if isinstance(command, ExternalFault):
+            self._enter_fault(command.cause)
             return self.mode
         target = next_mode(self.mode, TRANSITION_OF[type(command)])
         if isinstance(command, Initialize):

@@ -47,11 +47,16 @@ def now_iso() -> str:
 
 
 class Catalog:
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, *, read_only: bool = False) -> None:
+        """`read_only` (a full disk): the catalog as it is on disk, any write refused; none yet
+        is an empty one. Immutable: no lock or WAL files are made, as none would fit."""
+        self._lock = threading.Lock()
+        if read_only:
+            self._db = _read_only(path)
+            return
         path.parent.mkdir(parents=True, exist_ok=True)
         self._db = sqlite3.connect(path, check_same_thread=False, isolation_level=None)
         self._db.row_factory = sqlite3.Row
-        self._lock = threading.Lock()
         with self._transaction() as db:
             db.execute("PRAGMA journal_mode=WAL")
             db.execute("PRAGMA synchronous=NORMAL")
@@ -146,6 +151,18 @@ class Catalog:
                 "SELECT id FROM runs WHERE campaign_id = ? ORDER BY started_at", (campaign_id,)
             )
             return [r["id"] for r in rows]
+
+
+def _read_only(path: Path) -> sqlite3.Connection:
+    if path.exists():
+        uri = f"{path.resolve().as_uri()}?mode=ro&immutable=1"
+        db = sqlite3.connect(uri, uri=True, check_same_thread=False, isolation_level=None)
+    else:
+        db = sqlite3.connect(":memory:", check_same_thread=False, isolation_level=None)
+        db.executescript(SCHEMA)
+        db.execute("PRAGMA query_only = ON")
+    db.row_factory = sqlite3.Row
+    return db
 
 
 def _campaign(row: sqlite3.Row) -> dict[str, Any]:

@@ -15,6 +15,7 @@ slow disk never slows the loop.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import logging
@@ -22,7 +23,9 @@ import os
 import platform
 import queue
 import secrets
+import sqlite3
 import threading
+from collections.abc import Callable
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
@@ -34,7 +37,8 @@ import numpy as np
 from app.loop.modes import Mode
 from app.loop.telemetry import Event, Message, Snapshot
 from app.server.catalog import Catalog, now_iso
-from app.server.recovery import event_line
+from app.server.disk import DataDisk
+from app.server.recovery import event_line, recorded_extent
 
 log = logging.getLogger(__name__)
 TELEMETRY_COLUMNS = [
@@ -188,6 +192,8 @@ class Run:
             self._segment.release()
         self._telemetry.close()
         self._events.close()
+        # what the table holds whole: after a failed write, the truth, not the count of tries
+        self.frames = recorded_extent(self.directory)[0]
         self.header.update(
             outcome=outcome, outcome_reason=reason, ended_at=now_iso(), frames=self.frames
         )
@@ -204,15 +210,22 @@ class Recorder:
         config: dict[str, Any],
         fps: float,
         segment_s: float = 2.0,
+        *,
+        disk: DataDisk | None = None,
+        on_disk_full: Callable[[str], None] = lambda _: None,
     ) -> None:
         self.runs_root = data_root / "runs"
-        self.runs_root.mkdir(parents=True, exist_ok=True)
+        self.disk = disk or DataDisk(data_root, 0)
+        if self.disk.full is None:
+            self.runs_root.mkdir(parents=True, exist_ok=True)
         self.catalog = catalog
         self.config = config
         self.fps = fps
         self.segment_s = segment_s
         self.campaign_id: str | None = None  # runs made while a campaign runs belong to it
         self.active: Run | None = None
+        self._on_disk_full = on_disk_full
+        self._last: Snapshot | None = None
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._start_requested = False
         self._thread = threading.Thread(target=self._write, name="recorder", daemon=True)
@@ -225,29 +238,65 @@ class Recorder:
         """Start recording at the next frame, whatever the mode (an operator's request)."""
         self._queue.put(_START)
 
-    def close(self) -> None:
+    def close(self, timeout_s: float = 30.0) -> None:
         """Close the open run (as completed) and stop the writer, after what is queued."""
         self._queue.put(_CLOSE)
-        self._thread.join(timeout=30)
+        self._thread.join(timeout=timeout_s)
 
     def _write(self) -> None:
         while True:
             item = self._queue.get()
             try:
-                if item is _CLOSE:
-                    self._finish("completed", "the server stopped")
-                    return
-                if item is _START:
-                    self._start_requested = True
-                elif isinstance(item, Event):
-                    self._on_event(item)
-                elif isinstance(item, Snapshot):
-                    if self.active is None and self._start_requested:
-                        self._open("requested")
-                    if self.active is not None:
-                        self.active.frame(item)
-            except Exception:  # a full disk must not kill the writer silently
+                self._handle(item)
+            except (OSError, sqlite3.Error) as error:  # the disk is full, or failing
+                self._disk_full(f"writing the record failed: {error}")
+            except Exception:
                 log.exception("recording failed")
+            if item is _CLOSE:
+                return  # whatever the last write did: closing is bounded
+
+    def _handle(self, item: Any) -> None:
+        if item is _CLOSE:
+            self._finish("completed", "the server stopped")
+        elif item is _START:
+            self._start_requested = True
+        elif isinstance(item, Event):
+            self._on_event(item)
+        elif isinstance(item, Snapshot):
+            self._on_snapshot(item)
+
+    def _on_snapshot(self, snapshot: Snapshot) -> None:
+        if self.active is None and self._start_requested:
+            self._open("requested")
+        if self.active is None:
+            return
+        self.active.frame(snapshot)
+        self._last = snapshot
+        if self.active.frames % max(1, round(self.fps)) == 0:  # once a second
+            cause = self.disk.low()
+            if cause is not None:
+                self._disk_full(cause)
+
+    def _disk_full(self, cause: str) -> None:
+        """FAULT asked for first (outputs off), then the reserve freed and the run ended with
+        an event that says why; from now on nothing more is recorded."""
+        first = self.disk.full is None
+        self.disk.fill(cause)
+        if first:
+            log.error("the data disk is full: %s", cause)
+            self._on_disk_full(f"data disk full: {cause}")
+        run = self.active
+        if run is None:
+            return
+        frame, time_s = (-1, 0.0) if self._last is None else (self._last.frame, self._last.time_s)
+        detail = {"cause": cause, "then": "the run ends in FAULT; helixlab is read-only"}
+        with contextlib.suppress(OSError):
+            run.event(Event(frame, time_s, "disk_full", detail))
+        try:
+            self._finish("fault", f"data disk full: {cause}")
+        except (OSError, sqlite3.Error):
+            log.exception("could not close the run on a full disk")
+            self.active = None
 
     def _on_event(self, event: Event) -> None:
         if event.kind == "mode":
@@ -264,6 +313,9 @@ class Recorder:
 
     def _open(self, reason: str) -> None:
         self._start_requested = False
+        if self.disk.full is not None:
+            log.warning("not recording (%s): %s", reason, self.disk.full)
+            return
         run = Run(self.runs_root, self.config, self.fps, self.segment_s, reason, self.campaign_id)
         self.catalog.add_run(run.id, run.directory, self.campaign_id)
         self.active = run

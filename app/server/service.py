@@ -23,12 +23,13 @@ from typing import Any
 
 from app.config import RigConfig
 from app.loop.clock import WallClock
-from app.loop.commands import Command, EmergencyStop, Note, Stop
+from app.loop.commands import Command, EmergencyStop, ExternalFault, Note, Stop
 from app.loop.engine import Engine
 from app.loop.telemetry import Event, Message, Snapshot
 from app.rig import Rig, assemble
 from app.server.campaigns import Campaign, CampaignControl, CampaignRunner, ThreadedEngine
 from app.server.catalog import Catalog
+from app.server.disk import DataDisk
 from app.server.recording import Recorder
 from app.server.recovery import recover_runs
 from app.supervisor.heartbeat import HeartbeatSender
@@ -279,8 +280,11 @@ class Service:
         self.config = config
         self.data_root = data_root
         self.heartbeat = heartbeat
-        self.catalog = Catalog(data_root / "catalog.sqlite")
-        recover_runs(self.catalog)
+        self.disk = DataDisk(data_root, round(config.server.min_free_disk_mb * 1e6))
+        read_only = self.disk.full is not None
+        self.catalog = Catalog(data_root / "catalog.sqlite", read_only=read_only)
+        if not read_only:
+            recover_runs(self.catalog)
         beat = None if heartbeat is None else heartbeat.beat
         pace = None if virtual_time else WallClock()
         self.rig: Rig = assemble(config, pace=pace, after_coil_write=beat)
@@ -294,6 +298,8 @@ class Service:
                 config.model_dump(mode="json"),
                 config.camera.fps,
                 config.server.video_segment_s,
+                disk=self.disk,
+                on_disk_full=self._disk_full,
             )
             self.engine.subscribe(self.recorder)
             self.hub = Hub()
@@ -316,6 +322,16 @@ class Service:
         if self.rig.simulated_coils is not None:
             engine.subscribe(lambda m: heartbeat.beat() if isinstance(m, Snapshot) else None)
         heartbeat.hello(self.rig.coils.update_latency_s)
+
+    def _disk_full(self, cause: str) -> None:
+        """On the recorder's thread: the campaign stops, the engine goes to FAULT."""
+        self.campaigns.abort_active()
+        self.engine.submit(ExternalFault(cause))
+
+    @property
+    def read_only(self) -> str | None:
+        """Why nothing can be recorded or queued (the data disk is full), or None."""
+        return self.disk.full
 
     def command(self, command: Command) -> Future[Any]:
         return self.engine.submit(command)
@@ -348,5 +364,5 @@ class Service:
         if self._thread.is_alive():
             self.engine.outputs_off_from_outside("closing; the engine thread did not stop")
         self.rig.close()
-        self.recorder.close()
+        self.recorder.close(timeout_s)
         self.catalog.close()

@@ -13,6 +13,7 @@ import ctypes
 import os
 import select
 import signal
+import sqlite3
 import subprocess
 import sys
 import time
@@ -116,11 +117,15 @@ def _make_safe(config: RigConfig, data_root: Path, cause: str) -> int:
     did = make_outputs_safe(config)
     took_ms = round((time.monotonic() - started) * 1e3)
     say(f"{cause}; made safe in {took_ms} ms: " + "; ".join(did))
-    catalog = Catalog(data_root / "catalog.sqlite")
     try:
-        runs = recover_runs(catalog, "supervisor", cause=cause, did=did, took_ms=took_ms)
-    finally:
-        catalog.close()
+        catalog = Catalog(data_root / "catalog.sqlite")
+        try:
+            runs = recover_runs(catalog, "supervisor", cause=cause, did=did, took_ms=took_ms)
+        finally:
+            catalog.close()
+    except (OSError, sqlite3.Error) as error:  # a full disk: the next start recovers them
+        say(f"could not mark the run interrupted: {error}")
+        return 1
     if runs:
         say(f"marked interrupted: {', '.join(runs)}")
     return 1

@@ -58,6 +58,8 @@ export function StatusStrip() {
   return html`<header class=${`strip ${s.stale ? "stale" : ""}`} data-testid="strip">
     <span class=${`mode mode-${s.mode}`} data-testid="mode">${s.mode}</span>
     ${s.fault && html`<span class="fault" data-testid="fault">fault: ${s.fault}</span>`}
+    ${s.server && s.server.read_only && html`<span class="fault" data-testid="read-only"
+      title=${s.server.read_only}>read-only: data disk full</span>`}
     <${Lock} server=${s.server} />
     <span data-testid="run">run: ${run ? html`<a href=${`#/runs/${run}`}>${run}</a>` : "none"}</span>
     <span data-testid="campaign">campaign: ${campaign ? html`<a href="#/campaigns">${campaign}</a>` : "none"}</span>

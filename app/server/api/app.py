@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+import sqlite3
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -73,6 +74,11 @@ def create_app(service: Service, *, close_on_shutdown: bool = True) -> FastAPI:
     async def refused(request: Request, error: RequestValidationError) -> JSONResponse:
         """422 naming each field, its value and the rule, even for a NaN (said as text)."""
         return JSONResponse({"detail": _json_safe(jsonable_encoder(error.errors()))}, 422)
+
+    @app.exception_handler(sqlite3.Error)
+    async def catalog_failed(request: Request, error: sqlite3.Error) -> JSONResponse:
+        """The catalog cannot be written (a full disk, read-only): said, not a bare 500."""
+        return JSONResponse({"detail": f"the run catalog cannot be written: {error}"}, 507)
 
     @app.get("/docs", include_in_schema=False)
     async def docs() -> HTMLResponse:

@@ -170,6 +170,7 @@ async def state(request: Request, service: ServiceDep, caller: Observer) -> Stat
         view=_view(service),
         lock=_lock(service, request),
         caller=CallerReply(role=caller.role, name=caller.name),
+        read_only=service.read_only,
         active_run=None if recorder.active is None else recorder.active.id,
         active_campaign=service.campaigns.active_id,
     )
@@ -287,9 +288,10 @@ async def estop(service: ServiceDep, caller: Operator) -> ModeReply:
     return ModeReply(mode=str(await asyncio.wait_for(asyncio.wrap_future(future), 10.0)))
 
 
-@router.post("/record")
+@router.post("/record", responses={507: {}})
 async def record(service: ServiceDep, _: Controller) -> StatusReply:
     """Start recording now (otherwise a run starts when INITIALIZE reaches its target)."""
+    _writable(service)
     service.recorder.request_start()
     return StatusReply(status="recording requested")
 
@@ -389,14 +391,24 @@ def _campaign_reply(service: Service, record: dict[str, Any]) -> CampaignReply:
     )
 
 
+def _writable(service: Service) -> None:
+    """507 while the data disk is full: nothing new can be recorded or queued."""
+    if service.read_only is not None:
+        raise HTTPException(
+            status.HTTP_507_INSUFFICIENT_STORAGE,
+            f"read-only: {service.read_only}; make room and restart helixlab",
+        )
+
+
 def _queue(service: Service, campaign: Campaign) -> CampaignSubmitted:
+    _writable(service)
     try:
         return CampaignSubmitted(id=service.campaigns.submit(campaign), status="queued")
     except OverflowError as error:
         raise HTTPException(status.HTTP_409_CONFLICT, str(error)) from None
 
 
-@router.post("/campaigns", status_code=status.HTTP_201_CREATED, responses={409: {}})
+@router.post("/campaigns", status_code=status.HTTP_201_CREATED, responses={409: {}, 507: {}})
 async def submit_campaign(
     campaign: Campaign, service: ServiceDep, _: Controller
 ) -> CampaignSubmitted:
@@ -411,7 +423,9 @@ async def clear_campaigns(service: ServiceDep, _: Controller) -> StatusReply:
     return StatusReply(status=f"cleared {cleared}")
 
 
-@router.post("/campaigns/text", status_code=status.HTTP_201_CREATED, responses={409: {}, 422: {}})
+@router.post(
+    "/campaigns/text", status_code=status.HTTP_201_CREATED, responses={409: {}, 422: {}, 507: {}}
+)
 async def submit_campaign_text(
     body: CampaignText, service: ServiceDep, _: Controller
 ) -> CampaignSubmitted:

@@ -151,6 +151,7 @@ class StateReply(BaseModel):
     view: ViewReply
     lock: LockState | None
     caller: CallerReply
+    read_only: str | None = None  # why nothing can be recorded or queued (disk full)
     active_run: str | None
     active_campaign: str | None
 
