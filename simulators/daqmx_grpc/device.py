@@ -14,6 +14,12 @@ server), a `SteppedTime` as the twin's time is advanced (`advance_to`), which wa
 while for the writer, so a loop in virtual time is lockstep with its writer. Every block of
 samples played goes to the listeners (the twin's amplifier feed, the tests' output history).
 Faults can be injected: an underflow, writes that time out, the device removed, a channel stuck.
+
+Digital output lines ("Dev1/port0/line0") are written on demand. A device with a watchdog timer
+(the PCIe-6738, not the M Series PCI-6259) runs watchdog tasks: started, each must be reset
+within its timeout, else it expires and drives its lines to their expiration states, and writes
+to those lines fail (-200678) until the expiration is cleared, the task cleared or the device
+reset.
 """
 
 from __future__ import annotations
@@ -46,6 +52,8 @@ CANNOT_WRITE_NOT_STARTED_AUTO_START_FALSE = -200802
 CAN_NOT_PERFORM_OP_WHILE_TASK_RUNNING = -200479
 OPERATION_TIMED_OUT = -200474
 NUM_CHANNELS_MISMATCH = -200463
+WATCHDOG_TIMER_NOT_SUPPORTED = -200662
+WRITE_FAILED_BECAUSE_WATCHDOG_EXPIRED = -200678
 
 # NI-DAQmx constants (nidaqmx.constants), likewise
 CONTINUOUS, FINITE = 10123, 10178
@@ -71,10 +79,12 @@ class DeviceModel:
     ao_channels: int
     range_v: float
     max_rate_hz: float
+    port0_lines: int  # digital lines on port 0
+    watchdog: bool  # a digital watchdog timer
 
 
-PCIE_6738 = DeviceModel("PCIe-6738", 32, 10.0, 1.0e6)
-PCI_6259 = DeviceModel("PCI-6259", 4, 10.0, 2.86e6)
+PCIE_6738 = DeviceModel("PCIe-6738", 32, 10.0, 1.0e6, 16, watchdog=True)
+PCI_6259 = DeviceModel("PCI-6259", 4, 10.0, 2.86e6, 32, watchdog=False)
 MODELS = {m.product: m for m in (PCIE_6738, PCI_6259)}
 
 
@@ -119,9 +129,22 @@ class Channel:
 
 
 @dataclass
+class Watchdog:
+    """A watchdog timer task's own state (its lines' expiration states, in the device's time)."""
+
+    device: str
+    timeout_s: float
+    states: dict[str, bool] = field(default_factory=dict)  # line → level on expiration
+    running: bool = False
+    reset_s: float = 0.0  # when it was last reset
+    expired: bool = False
+
+
+@dataclass
 class Task:
     name: str
     channels: list[Channel] = field(default_factory=list)
+    watchdog: Watchdog | None = None
     rate_hz: float | None = None  # None: on demand
     sample_mode: int = CONTINUOUS
     samps_per_chan: int = 1000
@@ -181,6 +204,7 @@ class SimulatedDaqmx:
         self.history: dict[str, deque[tuple[float, float, NDArray[np.float64]]]] = {}
         self.faults: dict[str, set[DeviceFault]] = {name: set() for name in self.devices}
         self.stuck_v: dict[str, float] = {}  # physical channel → the value it is stuck at
+        self.lines: dict[str, bool] = {}  # digital line → its level
         self._unnamed = itertools.count()
         self._changed = threading.Condition(threading.RLock())
 
@@ -247,24 +271,26 @@ class SimulatedDaqmx:
             ) from None
 
     def physical_channels(self, spec: str) -> list[str]:
-        """'Dev1/ao0', 'Dev1/ao0:2', 'Dev1/ao0, Dev1/ao3' → each physical channel."""
+        """'Dev1/ao0', 'Dev1/ao0:2', 'Dev1/ao0, Dev1/port0/line1:2' → each physical channel."""
         channels = []
         for part in (p.strip() for p in spec.split(",") if p.strip()):
-            match = re.fullmatch(r"([^/]+)/ao(\d+)(?::(\d+))?", part)
-            device = part.split("/")[0]
-            count = self.device(device).ao_channels
+            match = re.fullmatch(r"([^/]+)/(ao|port0/line)(\d+)(?::(\d+))?", part)
             if match is None:
                 raise DaqmxError(PHYSICAL_CHAN_DOES_NOT_EXIST, f"No such channel: {part}")
-            low = int(match.group(2))
-            high = int(match.group(3) or low)
+            device, kind = match.group(1), match.group(2)
+            model = self.device(device)
+            count = model.ao_channels if kind == "ao" else model.port0_lines
+            low = int(match.group(3))
+            high = int(match.group(4) or low)
             for k in range(low, high + 1) if low <= high else range(low, high - 1, -1):
                 if k >= count:
                     raise DaqmxError(
                         PHYSICAL_CHAN_DOES_NOT_EXIST,
                         f"Physical channel specified does not exist on this device. "
-                        f"Physical channel: {device}/ao{k}; the device has ao0:{count - 1}",
+                        f"Physical channel: {device}/{kind}{k}; the device has "
+                        f"{kind}0:{count - 1}",
                     )
-                channels.append(f"{device}/ao{k}")
+                channels.append(f"{device}/{kind}{k}")
         return channels
 
     def task_channels(self, name: str, spec: str) -> list[Channel]:
@@ -306,6 +332,9 @@ class SimulatedDaqmx:
     def start(self, name: str) -> None:
         with self._changed:
             task = self.task(name)
+            if task.watchdog is not None:
+                task.watchdog.running, task.watchdog.reset_s = True, self.clock.now_s()
+                return
             if task.running:
                 return
             self._check_device(task)
@@ -335,6 +364,9 @@ class SimulatedDaqmx:
             self._stop(self.task(name))
 
     def _stop(self, task: Task) -> None:
+        if task.watchdog is not None:
+            self._expire_watchdogs()
+            task.watchdog.running = False
         if task.running and task.timed:
             self._play(task, self.clock.now_s())
             self._hold(task)
@@ -379,7 +411,107 @@ class SimulatedDaqmx:
             for channel in [c for c in self.outputs if c.startswith(f"{device}/")]:
                 self.stuck_v.pop(channel, None)
                 self._set_output(channel, 0.0)
+            for task in self.tasks.values():
+                if task.watchdog is not None and task.watchdog.device == device:
+                    task.watchdog.running = task.watchdog.expired = False
+            for line in [c for c in self.lines if c.startswith(f"{device}/")]:
+                self.lines[line] = False  # lines return to inputs: the pull-downs hold them low
             self._changed.notify_all()
+
+    # --- digital lines and the watchdog ---------------------------------------------------
+
+    def add_do_channels(self, name: str, lines: str, assigned: str) -> None:
+        """One channel per line (DAQmx's ChanPerLine grouping)."""
+        with self._changed:
+            task = self.task(name)
+            for line in self.physical_channels(lines):
+                if "/port0/line" not in line:
+                    raise DaqmxError(PHYSICAL_CHAN_DOES_NOT_EXIST, f"{line} is not a line.")
+                task.channels.append(Channel(line, assigned or line, 0.0, 1.0))
+                self.lines.setdefault(line, False)
+
+    def write_lines(self, name: str, levels: NDArray[np.bool_], auto_start: bool) -> int:
+        """Levels (n, channels) on the task's lines, on demand: the last sample holds."""
+        with self._changed:
+            task = self.task(name)
+            self._check_device(task)
+            self._expire_watchdogs()
+            if levels.ndim != 2 or levels.shape[1] != len(task.channels):
+                raise DaqmxError(NUM_CHANNELS_MISMATCH, "The data do not match the lines.", 0)
+            for channel in task.channels:
+                if self._expired_on(channel.physical):
+                    raise DaqmxError(
+                        WRITE_FAILED_BECAUSE_WATCHDOG_EXPIRED,
+                        f"Write failed, because the watchdog timer expired. Line: "
+                        f"{channel.physical}",
+                        0,
+                    )
+            if not task.running and not auto_start:
+                raise DaqmxError(CANNOT_WRITE_NOT_STARTED_AUTO_START_FALSE, "Not started.", 0)
+            was_running = task.running
+            self.start(name)
+            for channel, level in zip(task.channels, levels[-1], strict=True):
+                self.lines[channel.physical] = bool(level)
+            if not was_running:
+                self._stop(task)
+            return len(levels)
+
+    def line(self, channel: str) -> bool:
+        """The line's level now."""
+        with self._changed:
+            self._expire_watchdogs()
+            return self.lines.get(channel, False)
+
+    def create_watchdog(self, device: str, name: str, timeout_s: float) -> str:
+        with self._changed:
+            if not self.device(device).watchdog:
+                raise DaqmxError(
+                    WATCHDOG_TIMER_NOT_SUPPORTED,
+                    f"The watchdog timer is not supported by this device. Device: {device}",
+                )
+            name, _ = self.create_task(name, 1 if name else 0)
+            self.tasks[name].watchdog = Watchdog(device, timeout_s)
+            return name
+
+    def configure_expiration(self, name: str, lines: str, levels: list[bool]) -> None:
+        with self._changed:
+            watchdog = self._watchdog(name)
+            chosen = self.physical_channels(lines)
+            if len(chosen) != len(levels):
+                raise DaqmxError(INVALID_ATTRIBUTE_VALUE, "One expiration state per line.")
+            watchdog.states.update(zip(chosen, levels, strict=True))
+
+    def reset_watchdog(self, name: str, clear_expiration: bool = False) -> None:
+        with self._changed:
+            watchdog = self._watchdog(name)
+            self._expire_watchdogs()
+            if clear_expiration:
+                watchdog.expired = False
+            watchdog.reset_s = self.clock.now_s()
+
+    def _watchdog(self, name: str) -> Watchdog:
+        watchdog = self.task(name).watchdog
+        if watchdog is None:
+            raise DaqmxError(INVALID_TASK, f"Task {name} is not a watchdog timer task.")
+        return watchdog
+
+    def _expired_on(self, line: str) -> bool:
+        return any(
+            t.watchdog is not None and t.watchdog.expired and line in t.watchdog.states
+            for t in self.tasks.values()
+        )
+
+    def _expire_watchdogs(self) -> None:
+        """Every running watchdog not reset within its timeout has expired: its lines go to
+        their expiration states (done lazily, whenever the device is looked at)."""
+        now_s = self.clock.now_s()
+        for task in self.tasks.values():
+            watchdog = task.watchdog
+            if watchdog is None or not watchdog.running or watchdog.expired:
+                continue
+            if now_s - watchdog.reset_s > watchdog.timeout_s:
+                watchdog.expired = True
+                self.lines.update(watchdog.states)
 
     # --- writing ----------------------------------------------------------------------------
 

@@ -61,7 +61,11 @@ BUFFER_OUTPUT_SIZE, BUFFER_ONBOARD_SIZE = 0x186D, 0x230B
 ONBOARD_SAMPLES = 8191
 CHAN_AO_MAX, CHAN_AO_MIN, CHAN_AO_IDLE, CHAN_PHYSICAL = 0x1186, 0x1187, 0x2240, 0x18F5
 CHAN_TYPE, CHAN_AO_OUTPUT_TYPE = 0x187F, 0x1108
-ANALOG_OUTPUT, VOLTAGE = 10102, 10322
+ANALOG_OUTPUT, DIGITAL_OUTPUT, VOLTAGE = 10102, 10153, 10322
+WRITE_DIGITAL_LINES_BYTES_PER_CHAN = 0x217F
+CHAN_PER_LINE = 0  # a line grouping; one line "for all lines" is the same
+LEVEL_HIGH, LEVEL_LOW = 10192, 10214
+WDT_RESET_TIMER, WDT_CLEAR_EXPIRATION = 0, 1
 TASK_START, TASK_STOP, TASK_VERIFY, TASK_COMMIT, TASK_RESERVE, TASK_UNRESERVE, TASK_ABORT = range(7)
 
 
@@ -240,15 +244,27 @@ class DaqmxServicer(nidaqmx_pb2_grpc.NiDAQmxServicer):  # type: ignore[misc]
         )
         return pb.CreateAOVoltageChanResponse()
 
+    @_daqmx
+    def CreateDOChan(self, request: Any, context: Any) -> Any:
+        which = request.WhichOneof("line_grouping_enum")
+        per_line = not which or int(getattr(request, which)) == CHAN_PER_LINE
+        if not per_line and len(self.daqmx.physical_channels(request.lines)) > 1:
+            raise DaqmxError(INVALID_ATTRIBUTE_VALUE, "Group several lines one channel per line.")
+        self.daqmx.add_do_channels(
+            request.task.name, request.lines, request.name_to_assign_to_lines
+        )
+        return pb.CreateDOChanResponse()
+
     def _channels(self, request: Any) -> list[Any]:
         return self.daqmx.task_channels(request.task.name, request.channel)
 
     @_daqmx
     def GetChanAttributeInt32(self, request: Any, context: Any) -> Any:
         (channel, *_), attribute = self._channels(request), _attribute(request)
+        digital = "/port0/line" in channel.physical
         values = {
             CHAN_AO_IDLE: channel.idle_behavior,
-            CHAN_TYPE: ANALOG_OUTPUT,
+            CHAN_TYPE: DIGITAL_OUTPUT if digital else ANALOG_OUTPUT,
             CHAN_AO_OUTPUT_TYPE: VOLTAGE,
         }
         if attribute not in values:
@@ -389,6 +405,8 @@ class DaqmxServicer(nidaqmx_pb2_grpc.NiDAQmxServicer):  # type: ignore[misc]
             value = max(0, task.capacity - task.queued_samples) if task.timed else 0
         elif attribute == WRITE_NUM_CHANS:
             value = len(task.channels)
+        elif attribute == WRITE_DIGITAL_LINES_BYTES_PER_CHAN:
+            value = 1  # one line per channel
         else:
             raise _unknown(attribute)
         return pb.GetWriteAttributeUInt32Response(value=value)
@@ -435,6 +453,48 @@ class DaqmxServicer(nidaqmx_pb2_grpc.NiDAQmxServicer):  # type: ignore[misc]
         data = np.full((1, len(task.channels)), request.value)
         self.daqmx.write(task.name, data, request.auto_start, request.timeout)
         return pb.WriteAnalogScalarF64Response()
+
+    @_daqmx
+    def WriteDigitalLines(self, request: Any, context: Any) -> Any:
+        task = self._task(request)
+        levels = np.frombuffer(request.write_array, dtype=np.uint8).astype(bool)
+        channels = max(1, len(task.channels))
+        samples = levels.size // channels
+        which = request.WhichOneof("data_layout_enum")
+        if (int(getattr(request, which)) if which else 0) == GROUP_BY_SCAN_NUMBER:
+            data = levels[: samples * channels].reshape(samples, channels)
+        else:
+            data = levels[: samples * channels].reshape(channels, samples).T
+        written = self.daqmx.write_lines(task.name, data, request.auto_start)
+        return pb.WriteDigitalLinesResponse(samps_per_chan_written=written)
+
+    # --- the watchdog timer -------------------------------------------------------------------
+
+    @_daqmx
+    def CreateWatchdogTimerTaskEx(self, request: Any, context: Any) -> Any:
+        name = self.daqmx.create_watchdog(
+            request.device_name, request.session_name, request.timeout
+        )
+        return pb.CreateWatchdogTimerTaskExResponse(
+            task=Session(name=name), new_session_initialized=True
+        )
+
+    @_daqmx
+    def CfgWatchdogDOExpirStates(self, request: Any, context: Any) -> Any:
+        levels = list(request.expir_state_array)
+        if any(level not in (LEVEL_HIGH, LEVEL_LOW) for level in levels):
+            raise DaqmxError(INVALID_ATTRIBUTE_VALUE, "The lines expire high or low here.")
+        self.daqmx.configure_expiration(
+            request.task.name, request.channel_names, [level == LEVEL_HIGH for level in levels]
+        )
+        return pb.CfgWatchdogDOExpirStatesResponse()
+
+    @_daqmx
+    def ControlWatchdogTask(self, request: Any, context: Any) -> Any:
+        which = request.WhichOneof("action_enum")
+        action = int(getattr(request, which)) if which else WDT_RESET_TIMER
+        self.daqmx.reset_watchdog(request.task.name, action == WDT_CLEAR_EXPIRATION)
+        return pb.ControlWatchdogTaskResponse()
 
 
 def _unimplemented(name: str) -> Callable[..., Any]:
