@@ -51,6 +51,9 @@ class CoilsConfig(Model):
     grpc_address: str = ""
     device_model: Literal["PCIe-6738", "PCI-6259"] = "PCIe-6738"  # daqmx-grpc
     faults: list[ScheduledFault] = []  # daqmx-grpc: injected into the simulated device
+    # the amplifiers' Enable input on a line of the DAQ device ("port0/line0"; "" not wired):
+    # high while the coils stream, held by the card's watchdog timer where it has one
+    enable_line: Annotated[str, Field(pattern=r"^(port\d+/line\d+)?$")] = ""
     x: CoilAxisConfig = CoilAxisConfig(turns=45, radius_mm=40, daq_channel="ao0")
     y: CoilAxisConfig = CoilAxisConfig(turns=62, radius_mm=55, daq_channel="ao1")
     z: CoilAxisConfig = CoilAxisConfig(turns=78, radius_mm=70, daq_channel="ao2")

@@ -10,6 +10,7 @@ the transducer's state before each frame.
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import shutil
 import tempfile
@@ -284,15 +285,19 @@ def _coil_output(
             twin, _amplifiers(config), rate_hz=d.rate_hz, chunk_s=d.chunk_ms * MM,
             ramp_s=d.ramp_ms * MM, range_v=d.range_v,
         )  # fmt: skip
-    from drivers.nidaq import NidaqCoilOutput, grpc_task_factory  # nidaqmx: not in every rig
+    import nidaqmx  # not in every rig
+    from nidaqmx.system.watchdog import WatchdogTask
 
-    settings: dict[str, Any] = {}
+    from drivers.nidaq import NidaqCoilOutput, grpc_session
+
+    settings: dict[str, Any] = {"enable_line": c.enable_line}
     if after_write is not None:
         settings["after_write"] = after_write
     if grpc_address:
-        factory, close_channel = grpc_task_factory(grpc_address)
+        options, close_channel = grpc_session(grpc_address)
         opened.callback(close_channel)
-        settings["task_factory"] = factory
+        settings["task_factory"] = functools.partial(nidaqmx.Task, grpc_options=options)
+        settings["watchdog_factory"] = functools.partial(WatchdogTask, grpc_options=options)
     return NidaqCoilOutput(
         d.device,
         [a.daq_channel for a in c.axes],

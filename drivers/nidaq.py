@@ -7,6 +7,10 @@ chunks, so a write blocks until one has played; a new waveform therefore reaches
 within three chunks (the one playing, the one queued, the one being written) — the reported
 `update_latency_s`. `zero()` and `stop()` ramp the outputs down; `stop()` and every error path
 end with an on-demand write of 0 V to all three channels, so the coils are never left driven.
+
+Where the amplifiers' Enable input is wired to a digital line, it is high only while the output
+streams; a DAQmx watchdog timer (where the card has one), reset after the streamed chunks, drives
+it low by itself if the program stops, whatever stopped it.
 """
 
 from __future__ import annotations
@@ -22,8 +26,10 @@ import nidaqmx
 import nidaqmx.errors
 import nidaqmx.system
 import numpy as np
-from nidaqmx.constants import AcquisitionType, RegenerationMode
+from nidaqmx.constants import AcquisitionType, Level, RegenerationMode
+from nidaqmx.error_codes import DAQmxErrors
 from nidaqmx.stream_writers import AnalogMultiChannelWriter
+from nidaqmx.system.watchdog import DOExpirationState, WatchdogTask
 from numpy.typing import NDArray
 
 from drivers.base import CoilWaveform, InstrumentError, PhaseContinuousSines, coil_output_stopped
@@ -72,9 +78,77 @@ def write_zero_volts(
             task.close()
 
 
+def write_line(task_factory: Callable[[], Any], line: str, level: bool) -> None:
+    """A digital line set now, by an on-demand write from a fresh task (errors raised)."""
+    task = task_factory()
+    try:
+        task.do_channels.add_do_chan(line)
+        task.write(level, auto_start=True)
+    finally:
+        with contextlib.suppress(nidaqmx.errors.Error):
+            task.close()
+
+
 def reset_device(device: str, grpc_options: nidaqmx.GrpcSessionOptions | None = None) -> None:
     """Abort every task on the device and return its outputs to 0 V (DAQmx Reset Device)."""
     nidaqmx.system.Device(device, grpc_options=grpc_options).reset_device()
+
+
+class EnableLine:
+    """The amplifiers' Enable input on a digital line, with a watchdog timer that drops it when
+    it is not reset within `timeout_s` (cards without one: the line alone, `watchdog` False)."""
+
+    def __init__(
+        self,
+        line: str,
+        task_factory: Callable[[], Any],
+        watchdog_factory: Callable[..., Any],
+        timeout_s: float,
+    ) -> None:
+        self.line = line
+        self.timeout_s = timeout_s
+        self._task_factory = task_factory
+        self._watchdog_factory = watchdog_factory
+        self._task: Any = None
+        self._watchdog: Any = None
+        self._reset_at_s = 0.0
+        self.watchdog = False
+
+    def enable(self) -> None:
+        """Watchdog armed first, then the line high (a crash between leaves it low)."""
+        try:
+            watchdog = self._watchdog_factory(self.line.split("/")[0], timeout=self.timeout_s)
+        except nidaqmx.errors.DaqError as error:
+            if error.error_code != DAQmxErrors.WATCHDOG_TIMER_NOT_SUPPORTED:
+                raise
+        else:
+            self._watchdog = watchdog
+            watchdog.cfg_watchdog_do_expir_states([DOExpirationState(self.line, Level.LOW)])
+            watchdog.start()
+            self._reset_at_s = time.monotonic()
+            self.watchdog = True
+        self._task = self._task_factory()
+        self._task.do_channels.add_do_chan(self.line)
+        self._task.write(True, auto_start=True)
+
+    def keep_alive(self) -> None:
+        """After each streamed chunk: the watchdog reset, a few times per timeout."""
+        if self._watchdog is not None and time.monotonic() - self._reset_at_s > self.timeout_s / 4:
+            self._watchdog.reset_timer()
+            self._reset_at_s = time.monotonic()
+
+    def disable(self) -> None:
+        """Line low, then the watchdog ended (each tried whatever the other did)."""
+        task, self._task = self._task, None
+        watchdog, self._watchdog = self._watchdog, None
+        if task is not None:
+            with contextlib.suppress(nidaqmx.errors.Error):  # an expired watchdog: already low
+                task.write(False, auto_start=True)
+            with contextlib.suppress(nidaqmx.errors.Error):
+                task.close()
+        if watchdog is not None:
+            with contextlib.suppress(nidaqmx.errors.Error):
+                watchdog.close()
 
 
 class NidaqCoilOutput:
@@ -90,6 +164,8 @@ class NidaqCoilOutput:
         task_factory: Callable[[], Any] = nidaqmx.Task,
         writer_factory: Callable[..., Any] = AnalogMultiChannelWriter,
         after_write: Callable[[], None] = lambda: None,
+        enable_line: str = "",
+        watchdog_factory: Callable[..., Any] = WatchdogTask,
     ) -> None:
         if len(channels) != 3:
             raise ValueError(f"the coil output needs three channels, got {list(channels)}")
@@ -102,6 +178,17 @@ class NidaqCoilOutput:
         self._task_factory = task_factory
         self._writer_factory = writer_factory
         self._after_write = after_write  # a heartbeat: each chunk reached the device
+        # the watchdog's timeout: five updates, as the supervisor's heartbeat, 100 ms at least
+        self.enable_line = (
+            EnableLine(
+                f"{device}/{enable_line}",
+                task_factory,
+                watchdog_factory,
+                max(5 * 3 * self.chunk_samples / rate_hz, 0.1),
+            )
+            if enable_line
+            else None
+        )
         self._lock = threading.Lock()
         self._sines = PhaseContinuousSines()
         self._requested = CoilWaveform()
@@ -146,6 +233,8 @@ class NidaqCoilOutput:
             self._writer = self._writer_factory(task.out_stream, auto_start=False)
             for _ in range(2):  # fill the buffer before the clock starts
                 self._writer.write_many_sample(self._next_chunk(), timeout=self._timeout_s)
+            if self.enable_line is not None:  # before the clock: the set-points are still 0 V
+                self.enable_line.enable()
             task.start()
         except nidaqmx.errors.Error as error:
             self._fail(error)
@@ -189,6 +278,8 @@ class NidaqCoilOutput:
         while self._running.is_set():
             try:
                 self._writer.write_many_sample(self._next_chunk(), timeout=self._timeout_s)
+                if self.enable_line is not None:
+                    self.enable_line.keep_alive()
             except nidaqmx.errors.Error as error:
                 self._fail(error)
                 return
@@ -246,8 +337,11 @@ class NidaqCoilOutput:
             with contextlib.suppress(nidaqmx.errors.Error):
                 task.close()
         self._write_zero_on_demand()
+        if self.enable_line is not None:
+            self.enable_line.disable()
 
     def _write_zero_on_demand(self) -> None:
-        # No driver, or the device gone: the amplifiers see no set-point either way.
-        with contextlib.suppress(nidaqmx.errors.Error):
+        # No driver, the device gone or the connection to it closed (ValueError): nothing can
+        # be written, and the amplifiers see no set-point either way.
+        with contextlib.suppress(nidaqmx.errors.Error, ValueError):
             write_zero_volts(self._task_factory, self.physical_channels, self.range_v)

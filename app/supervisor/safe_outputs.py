@@ -47,20 +47,26 @@ def _coils_to_zero(config: RigConfig) -> str:
     import nidaqmx
     import nidaqmx.errors
 
-    from drivers.nidaq import grpc_session, reset_device, write_zero_volts
+    from drivers.nidaq import grpc_session, reset_device, write_line, write_zero_volts
 
     where = f"{d.device} via {c.grpc_address}" if c.grpc_address else d.device
     channels = [f"{d.device}/{a.daq_channel}" for a in c.axes]
+    enable = f"{d.device}/{c.enable_line}" if c.enable_line else ""
     options, close = grpc_session(c.grpc_address) if c.grpc_address else (None, _nothing)
     try:
         try:
             write_zero_volts(lambda: nidaqmx.Task(grpc_options=options), channels, d.range_v)
-            return f"coils: 0 V written on {', '.join(channels)} ({where})"
+            done = f"coils: 0 V written on {', '.join(channels)}"
+            if enable:  # low: the amplifiers disabled whatever their set-points
+                write_line(lambda: nidaqmx.Task(grpc_options=options), enable, False)
+                done += f", Enable {enable} low"
+            return f"{done} ({where})"
         except nidaqmx.errors.Error as error:
             first = f"{error}".splitlines()[0]
         try:
             reset_device(d.device, options)
-            return f"coils: {where} reset to 0 V (a fresh task could not write: {first})"
+            lines = " and its lines low" if enable else ""
+            return f"coils: {where} reset to 0 V{lines} (a fresh task could not write: {first})"
         except nidaqmx.errors.Error as error:
             return f"coils: COULD NOT zero {where}: {first}; reset: {error}"
     finally:

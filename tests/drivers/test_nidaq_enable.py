@@ -1,0 +1,61 @@
+"""The amplifiers' Enable line through the real nidaqmx package over gRPC, against the simulated
+device: high only while the coil output streams, low when it stops or fails; held by the card's
+watchdog timer where it has one (PCIe-6738), the line alone where it has none (PCI-6259)."""
+
+import functools
+import time
+
+import nidaqmx
+import pytest
+from nidaqmx.system.watchdog import WatchdogTask
+
+from drivers.base import InstrumentError
+from drivers.nidaq import NidaqCoilOutput, grpc_session
+from simulators.daqmx_grpc.device import PCI_6259, PCIE_6738, DeviceFault, SimulatedDaqmx
+from simulators.daqmx_grpc.server import DaqmxServer
+from tests.polling import wait_for
+
+LINE = "Dev1/port0/line0"
+
+
+def coil_output(address: str):
+    options, close = grpc_session(address)
+    output = NidaqCoilOutput(
+        "Dev1",
+        task_factory=functools.partial(nidaqmx.Task, grpc_options=options),
+        watchdog_factory=functools.partial(WatchdogTask, grpc_options=options),
+        enable_line="port0/line0",
+    )
+    return output, close
+
+
+@pytest.mark.parametrize(("model", "watchdog"), [(PCIE_6738, True), (PCI_6259, False)])
+def test_enable_is_high_while_streaming_and_low_after(model, watchdog):
+    daqmx = SimulatedDaqmx({"Dev1": model})
+    server = DaqmxServer(daqmx).start()
+    output, close = coil_output(server.address)
+    try:
+        assert not daqmx.line(LINE)
+        output.start()
+        assert daqmx.line(LINE)
+        assert output.enable_line.watchdog is watchdog
+        time.sleep(0.5)  # the watchdog (150 ms) is kept alive by the stream
+        assert daqmx.line(LINE)
+        output.stop()
+        assert not daqmx.line(LINE)
+    finally:
+        close()
+        server.stop()
+
+
+def test_a_failing_device_drops_enable(daqmx, server):
+    output, close = coil_output(server.address)
+    try:
+        output.start()
+        daqmx.inject(DeviceFault.UNDERFLOW)
+        wait_for(lambda: not daqmx.line(LINE), timeout_s=5)
+        with pytest.raises(InstrumentError):
+            output.apply(output.waveform)
+    finally:
+        output.stop()
+        close()
