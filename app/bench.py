@@ -13,6 +13,8 @@
 - the server (`app.bench_server`): frame rate with 20 WebSocket clients, `GET /state` latency.
 - the browser panel (`app.bench_panel`): frames and redraws a page sustains, the engine's rate
   with three panels open.
+- the supervisor (`app.bench_supervisor`): kill -9 of the server, and SIGTERM, to both outputs
+  safe.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from app import bench_daqmx, bench_loop, bench_panel, bench_server
+from app import bench_daqmx, bench_loop, bench_panel, bench_server, bench_supervisor
 from simulators.twin.acoustics import AcousticField, Burst, attenuation_np_m
 from simulators.twin.chain import acoustic_load, helix_chain
 from simulators.twin.channel import Channel
@@ -143,4 +145,5 @@ def run_all(quick: bool = False) -> dict[str, Any]:
     results.update(bench_daqmx.daqmx_benchmarks(1.0 if quick else 10.0, 20 if quick else 500))
     results.update(bench_server.server_benchmarks(1.0 if quick else 10.0))
     results.update(bench_panel.panel_benchmarks(1.0 if quick else 10.0))
+    results.update(bench_supervisor.supervisor_benchmarks(1 if quick else 5))
     return results

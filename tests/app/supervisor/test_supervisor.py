@@ -1,9 +1,10 @@
 """The supervisor with the instruments in processes of their own (here, the test's: the
 simulated NI-DAQmx device behind its gRPC server, on the wall clock, and the 33220A behind its
 SCPI server), so that the server's death does not end them: kill -9, SIGSTOP and an engine
-thread blocked on purpose, each in ACOUSTIC, leave the coils at 0 V and the generator off
-within 1 s; the run's log says what the supervisor did; the catalog marks the run
-interrupted with the frames it holds. SIGTERM stops both in order."""
+thread blocked on purpose, each in ACOUSTIC, leave the coils at 0 V, the amplifiers' Enable
+line low and the generator off within 1 s; the run's log says what the supervisor did; the
+catalog marks the run interrupted with the frames it holds. SIGTERM stops both in order. With
+the supervisor killed too, the card's watchdog timer still drops the Enable line."""
 
 import json
 import os
@@ -14,60 +15,16 @@ import httpx
 import pytest
 
 from app.server.catalog import Catalog
-from simulators.agilent33220a import Agilent33220A
-from simulators.daqmx_grpc.device import PCIE_6738, SimulatedDaqmx
-from simulators.daqmx_grpc.server import DaqmxServer
-from simulators.scpi_server import ScpiServer
+from simulators.output_boxes import OutputBoxes
 from tests.polling import wait_for
 from tests.servers import free_port, server_pid, start_server, stop_server
 
-COILS = ["Dev1/ao0", "Dev1/ao1", "Dev1/ao2"]
 SAFE_WITHIN_S = 1.0
-
-
-class Instruments:
-    """The rig's outputs as their own boxes, and what they are doing now."""
-
-    def __init__(self):
-        self.daqmx = SimulatedDaqmx({"Dev1": PCIE_6738})
-        self.daqmx_server = DaqmxServer(self.daqmx).start()
-        self.generator = Agilent33220A()
-        self.scpi = ScpiServer(self.generator, port=0).start()
-
-    def config(self, path, extra=""):
-        path.write_text(
-            f"""
-[coils]
-simulated = false
-grpc_address = "{self.daqmx_server.address}"
-
-[daq]
-chunk_ms = 25.0  # the device plays 50 ms ahead: slack for a test process that polls
-
-[generator]
-simulated = false
-visa_resource = "{self.scpi.visa_resource}"
-{extra}
-"""
-        )
-        return path
-
-    @property
-    def coils_v(self):
-        return [self.daqmx.output(c) for c in COILS]
-
-    @property
-    def safe(self):
-        return not self.generator.output.output_on and self.coils_v == [0.0, 0.0, 0.0]
-
-    def close(self):
-        self.scpi.stop()
-        self.daqmx_server.stop()
 
 
 @pytest.fixture
 def instruments():
-    boxes = Instruments()
+    boxes = OutputBoxes()
     yield boxes
     boxes.close()
 
@@ -83,29 +40,32 @@ def in_acoustic(port: int) -> str:
         return wait_for(lambda: api.get("/state").json()["active_run"])
 
 
-def time_to_safe(instruments: Instruments, since_s: float) -> float:
+def time_to_safe(instruments: OutputBoxes, since_s: float) -> float:
     wait_for(lambda: instruments.safe, timeout_s=10, interval_s=0.002)
     return time.monotonic() - since_s
 
 
 def supervised(tmp_path, instruments, extra=""):
     port = free_port()
-    config = instruments.config(tmp_path / "rig.toml", extra)
+    config = tmp_path / "rig.toml"
+    config.write_text(instruments.rig_toml() + extra)
     supervisor = start_server(
         tmp_path / "data", port, virtual_time=False, config=config, supervised=True
     )
     return supervisor, port
 
 
-def check_recorded(tmp_path, run_id: str, cause: str) -> None:
+def check_recorded(tmp_path, run_id: str, causes: tuple[str, ...]) -> None:
     """The run's log ends with what the supervisor did; the catalog has it interrupted, with
     as many frames as its table holds whole."""
     run_dir = tmp_path / "data" / "runs" / run_id
     last = json.loads((run_dir / "events.jsonl").read_text().splitlines()[-1])
     assert last["kind"] == "supervisor"
-    assert cause in last["cause"]
+    assert any(cause in last["cause"] for cause in causes), last["cause"]
     assert any("output off (read back)" in did for did in last["did"])
-    assert any(did.startswith("coils:") and "0 V" in did for did in last["did"])
+    coils = next(did for did in last["did"] if did.startswith("coils:"))
+    assert "0 V" in coils
+    assert "lines low" in coils or "Enable Dev1/port0/line0 low" in coils
     catalog = Catalog(tmp_path / "data" / "catalog.sqlite")
     try:
         run = catalog.run(run_id)
@@ -118,27 +78,29 @@ def check_recorded(tmp_path, run_id: str, cause: str) -> None:
 
 
 @pytest.mark.parametrize(
-    ("how", "cause"),
+    ("how", "causes"),
     [
-        (signal.SIGKILL, "killed by SIGKILL"),  # an OOM kill, a crash
-        (signal.SIGSTOP, "no heartbeat from the coil output"),  # a hung process
+        (signal.SIGKILL, ("killed by SIGKILL",)),  # an OOM kill, a crash
+        # a hung process: whichever is noticed first
+        (signal.SIGSTOP, ("no heartbeat from the coil output", "the engine has not stepped")),
     ],
 )
 def test_a_dead_or_hung_server_leaves_every_output_safe_within_1_s(
-    tmp_path, instruments, how, cause
+    tmp_path, instruments, how, causes
 ):
     supervisor, port = supervised(tmp_path, instruments)
     try:
         run_id = in_acoustic(port)
         wait_for(lambda: any(instruments.coils_v))
         assert instruments.generator.output.output_on
+        assert instruments.amplifiers_enabled
         killed_at = time.monotonic()
         os.kill(server_pid(supervisor), how)
         assert time_to_safe(instruments, killed_at) < SAFE_WITHIN_S
         assert supervisor.wait(timeout=10) == 1
     finally:
         stop_server(supervisor)
-    check_recorded(tmp_path, run_id, cause)
+    check_recorded(tmp_path, run_id, causes)
 
 
 def test_an_engine_blocked_on_purpose_is_killed_and_made_safe_within_1_s(tmp_path, instruments):
@@ -151,7 +113,7 @@ def test_an_engine_blocked_on_purpose_is_killed_and_made_safe_within_1_s(tmp_pat
         assert supervisor.wait(timeout=10) == 1
     finally:
         stop_server(supervisor)
-    check_recorded(tmp_path, run_id, "the engine has not stepped")
+    check_recorded(tmp_path, run_id, ("the engine has not stepped",))
 
 
 def test_sigterm_stops_server_and_supervisor_in_order(tmp_path, instruments):
@@ -167,3 +129,23 @@ def test_sigterm_stops_server_and_supervisor_in_order(tmp_path, instruments):
         stop_server(supervisor)
     log = supervisor.log_path.read_text()
     assert "made safe in" not in log  # the server switched off itself: nothing left to do
+
+
+def test_with_the_supervisor_dead_too_the_watchdog_timer_drops_the_enable_line(
+    tmp_path, instruments
+):
+    supervisor, port = supervised(tmp_path, instruments)
+    try:
+        in_acoustic(port)
+        assert instruments.amplifiers_enabled
+        server = server_pid(supervisor)
+        supervisor.kill()  # nothing left to make anything safe: a power cut of the PC, say
+        supervisor.wait(timeout=10)
+        killed_at = time.monotonic()
+        os.kill(server, signal.SIGKILL)
+        wait_for(lambda: not instruments.amplifiers_enabled, timeout_s=10, interval_s=0.002)
+        assert time.monotonic() - killed_at < SAFE_WITHIN_S  # 150 ms: 5 coil updates
+        # the amplifiers are disabled; what the card holds is no longer a current
+        assert instruments.generator.output.output_on  # only software could reach it
+    finally:
+        stop_server(supervisor)

@@ -1,0 +1,54 @@
+"""The rig's two output instruments as boxes of their own, served from this process: the
+simulated NI-DAQmx device (a PCIe-6738 as Dev1, on the wall clock) behind its gRPC server and
+the simulated 33220A behind its SCPI server, both on loopback. A server that drives them and
+dies leaves them running, as real instruments stay on: what the supervisor is tested against.
+"""
+
+from __future__ import annotations
+
+from simulators.agilent33220a import Agilent33220A
+from simulators.daqmx_grpc.device import PCIE_6738, SimulatedDaqmx
+from simulators.daqmx_grpc.server import DaqmxServer
+from simulators.scpi_server import ScpiServer
+
+COIL_CHANNELS = ("Dev1/ao0", "Dev1/ao1", "Dev1/ao2")
+ENABLE_LINE = "Dev1/port0/line0"  # the amplifiers' Enable input
+
+
+class OutputBoxes:
+    def __init__(self) -> None:
+        self.daqmx = SimulatedDaqmx({"Dev1": PCIE_6738})
+        self.daqmx_server = DaqmxServer(self.daqmx).start()
+        self.generator = Agilent33220A()
+        self.scpi = ScpiServer(self.generator, port=0).start()
+
+    def rig_toml(self, chunk_ms: float = 40.0) -> str:
+        """A rig configuration's sections that drive these boxes (the camera stays simulated).
+        40 ms chunks: the device plays 80 ms ahead, slack for a busy machine."""
+        return (
+            f'[coils]\nsimulated = false\ngrpc_address = "{self.daqmx_server.address}"\n'
+            f'enable_line = "{ENABLE_LINE.removeprefix("Dev1/")}"\n\n'
+            f"[daq]\nchunk_ms = {chunk_ms}\n\n"
+            f'[generator]\nsimulated = false\nvisa_resource = "{self.scpi.visa_resource}"\n'
+        )
+
+    @property
+    def coils_v(self) -> list[float]:
+        return [self.daqmx.output(c) for c in COIL_CHANNELS]
+
+    @property
+    def amplifiers_enabled(self) -> bool:
+        return self.daqmx.line(ENABLE_LINE)
+
+    @property
+    def safe(self) -> bool:
+        """The generator's output off, every coil channel at 0 V and the amplifiers disabled."""
+        return (
+            not self.generator.output.output_on
+            and self.coils_v == [0.0, 0.0, 0.0]
+            and not self.amplifiers_enabled
+        )
+
+    def close(self) -> None:
+        self.scpi.stop()
+        self.daqmx_server.stop()
