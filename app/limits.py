@@ -196,6 +196,9 @@ class GuardedCoilOutput:
     def stop(self) -> None:
         self._inner.stop()
 
+    def check(self) -> None:
+        self._inner.check()
+
 
 class GuardedFunctionGenerator:
     """A function generator that refuses any setting beyond the transducer chain's limits."""

@@ -178,6 +178,11 @@ class CoilOutput(Protocol):
         """Ramp to zero, write zeros and release the device. Safe to call twice."""
         ...
 
+    def check(self) -> None:
+        """Raise InstrumentError if the output has stopped by itself (a device fault); else
+        nothing, and nothing changes: how a loop that writes nothing still watches it."""
+        ...
+
 
 # --- function generator -----------------------------------------------------------------
 

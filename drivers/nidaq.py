@@ -258,6 +258,9 @@ class NidaqCoilOutput:
                 self._ramp_start_sample = self._next_sample
             self._requested = CoilWaveform()
 
+    def check(self) -> None:
+        self._raise_fault()
+
     def stop(self) -> None:
         if self._task is None:
             return

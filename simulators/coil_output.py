@@ -159,6 +159,9 @@ class SimulatedCoilOutput:
             self.zero()
         self._running = False
 
+    def check(self) -> None:
+        self._raise_fault()
+
     def inject(self, fault: CoilFault) -> None:
         """The device fails now: outputs drop to zero, the next call reports the error."""
         self._fault = _FAULT_ERRORS[fault]()

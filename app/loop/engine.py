@@ -191,7 +191,7 @@ class Engine:
         return snapshot
 
     def _control(self, seen: Estimate) -> Vector | None:
-        self._watch_transducer()
+        self._watch_outputs()
         if self.mode not in STEERING_MODES:
             return None
         position = seen.position_mm
@@ -246,12 +246,14 @@ class Engine:
         self.rig.coils.apply(self._synthesis.waveform(command))
         self._field = command
 
-    def _watch_transducer(self) -> None:
-        """Once a second, in every mode, read the generator back: an output that is on outside
-        ACOUSTIC (its front panel, another program), off in it, or a waveform that is not the
-        one set, is a fault with the outputs off — not a silent experiment."""
+    def _watch_outputs(self) -> None:
+        """Once a second, in every mode, the coil output's state and the generator read back:
+        a coil output that stopped by itself, a generator output on outside ACOUSTIC (its
+        front panel, another program), off in it, or a waveform that is not the one set, is a
+        fault with the outputs off — not a silent experiment (in IDLE nothing else writes)."""
         if self.frame % max(1, round(1.0 / self._period_s)):
             return
+        self.rig.coils.check()
         state = self.rig.generator.read_settings()
         expected = self._transducer
         if expected is None:

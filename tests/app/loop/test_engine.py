@@ -21,6 +21,7 @@ from app.loop.engine import Engine
 from app.loop.modes import Mode, TransitionRefusedError
 from app.loop.telemetry import Event
 from app.rig import assemble
+from simulators.coil_output import CoilFault
 
 
 @pytest.fixture
@@ -245,6 +246,13 @@ def test_a_generator_switched_on_behind_the_engines_back_is_a_fault_in_any_mode(
     assert snapshots[-1].mode == Mode.FAULT
     assert "output is on in IDLE" in engine.fault
     assert not generator.output.output_on  # and it is off again
+
+
+def test_a_coil_output_that_stops_by_itself_is_a_fault_in_idle_too(engine):
+    engine.rig.simulated_coils.inject(CoilFault.DISCONNECT)  # nothing writes to it in IDLE
+    snapshots = [engine.step() for _ in range(31)]  # looked at once a second
+    assert snapshots[-1].mode == Mode.FAULT
+    assert "coil output stopped" in engine.fault
 
 
 def test_a_waveform_changed_behind_the_engines_back_in_acoustic_is_a_fault(engine):
