@@ -1,5 +1,6 @@
 """The panel around the server: it survives the server's death, asks for a token once where
-tokens are configured, and serves the API's docs with no outside request."""
+tokens are configured, says when the server is read-only (a full disk), and serves the API's
+docs with no outside request."""
 
 import re
 import signal
@@ -93,3 +94,26 @@ def test_the_api_docs_render_offline(panels, rig):
     expect(page.locator(".swagger-ui .info .title")).to_contain_text("helixlab")
     expect(page.locator(".opblock").first).to_be_visible()
     shoot(page, "13-api-docs")
+
+
+def test_a_read_only_server_says_so_and_why_and_refuses_to_queue(panels, tmp_path):
+    config = tmp_path / "rig.toml"
+    config.write_text("[server]\nmin_free_disk_mb = 1e12\n")  # more than any disk has free
+    port = free_port()
+    server = start_server(tmp_path / "data", port, virtual_time=False, config=config)
+    try:
+        page = panels.open(f"http://127.0.0.1:{port}")
+        page.guard.allowed.append(re.compile(r"status of 507"))  # the refusal, shown below
+        flag = page.get_by_test_id("read-only")
+        expect(flag).to_have_text("read-only: data disk full")
+        expect(flag).to_have_attribute("title", re.compile(r"data disk has .* MB free"))
+        page.get_by_role("link", name="Campaigns").click()
+        page.get_by_role("button", name="Take lock").click()
+        form = page.get_by_test_id("campaign-submit")
+        form.locator("textarea").fill("steps = [ { action = 'hover', duration_s = 1 } ]")
+        form.get_by_role("button", name="Submit").click()
+        expect(page.get_by_test_id("notice").last).to_contain_text("make room and restart")
+        shoot(page, "13-read-only")
+    finally:
+        panels.close()
+        stop_server(server)
