@@ -54,6 +54,9 @@ class CoilsConfig(Model):
     # the amplifiers' Enable input on a line of the DAQ device ("port0/line0"; "" not wired):
     # high while the coils stream, held by the card's watchdog timer where it has one
     enable_line: Annotated[str, Field(pattern=r"^(port\d+/line\d+)?$")] = ""
+    # the card drops Enable when the stream has not reset its watchdog for this long: above a
+    # busy PC's pauses, well below what heats a coil
+    enable_watchdog_ms: Annotated[float, Field(ge=10, le=10_000)] = 500.0
     x: CoilAxisConfig = CoilAxisConfig(turns=45, radius_mm=40, daq_channel="ao0")
     y: CoilAxisConfig = CoilAxisConfig(turns=62, radius_mm=55, daq_channel="ao1")
     z: CoilAxisConfig = CoilAxisConfig(turns=78, radius_mm=70, daq_channel="ao2")

@@ -290,7 +290,10 @@ def _coil_output(
 
     from drivers.nidaq import NidaqCoilOutput, grpc_session
 
-    settings: dict[str, Any] = {"enable_line": c.enable_line}
+    settings: dict[str, Any] = {
+        "enable_line": c.enable_line,
+        "watchdog_timeout_s": c.enable_watchdog_ms * MM,
+    }
     if after_write is not None:
         settings["after_write"] = after_write
     if grpc_address:

@@ -96,7 +96,11 @@ def reset_device(device: str, grpc_options: nidaqmx.GrpcSessionOptions | None = 
 
 class EnableLine:
     """The amplifiers' Enable input on a digital line, with a watchdog timer that drops it when
-    it is not reset within `timeout_s` (cards without one: the line alone, `watchdog` False)."""
+    it is not reset within `timeout_s` (cards without one: the line alone, `watchdog` False).
+
+    The timer is reset from a thread of its own, and only while the stream reports writes
+    (`streamed`): the stream's path stays one RPC per chunk, and a stream that stops lets the
+    timer expire."""
 
     def __init__(
         self,
@@ -111,11 +115,16 @@ class EnableLine:
         self._watchdog_factory = watchdog_factory
         self._task: Any = None
         self._watchdog: Any = None
-        self._reset_at_s = 0.0
+        self._streamed_s = 0.0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
         self.watchdog = False
 
     def enable(self) -> None:
-        """Watchdog armed first, then the line high (a crash between leaves it low)."""
+        """The line's task made, the watchdog armed, then the line high (a crash in between
+        leaves it low)."""
+        self._task = self._task_factory()
+        self._task.do_channels.add_do_chan(self.line)
         try:
             watchdog = self._watchdog_factory(self.line.split("/")[0], timeout=self.timeout_s)
         except nidaqmx.errors.DaqError as error:
@@ -125,29 +134,40 @@ class EnableLine:
             self._watchdog = watchdog
             watchdog.cfg_watchdog_do_expir_states([DOExpirationState(self.line, Level.LOW)])
             watchdog.start()
-            self._reset_at_s = time.monotonic()
             self.watchdog = True
-        self._task = self._task_factory()
-        self._task.do_channels.add_do_chan(self.line)
+            self.streamed()
+            self._stop.clear()
+            self._thread = threading.Thread(target=self._reset, name="watchdog", daemon=True)
+            self._thread.start()
         self._task.write(True, auto_start=True)
 
-    def keep_alive(self) -> None:
-        """After each streamed chunk: the watchdog reset, a few times per timeout."""
-        if self._watchdog is not None and time.monotonic() - self._reset_at_s > self.timeout_s / 4:
-            self._watchdog.reset_timer()
-            self._reset_at_s = time.monotonic()
+    def streamed(self) -> None:
+        """A chunk reached the device (called by the stream; no I/O)."""
+        self._streamed_s = time.monotonic()
+
+    def _reset(self) -> None:
+        while not self._stop.wait(self.timeout_s / 4):
+            if time.monotonic() - self._streamed_s > self.timeout_s / 2:
+                return  # the stream has stopped: the timer expires, the line drops
+            try:
+                self._watchdog.reset_timer()
+            except nidaqmx.errors.Error:
+                return
 
     def disable(self) -> None:
         """Line low, then the watchdog ended (each tried whatever the other did)."""
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=2 * self.timeout_s + 1.0)
         task, self._task = self._task, None
         watchdog, self._watchdog = self._watchdog, None
         if task is not None:
-            with contextlib.suppress(nidaqmx.errors.Error):  # an expired watchdog: already low
+            with contextlib.suppress(nidaqmx.errors.Error, ValueError):  # expired: already low
                 task.write(False, auto_start=True)
-            with contextlib.suppress(nidaqmx.errors.Error):
+            with contextlib.suppress(nidaqmx.errors.Error, ValueError):
                 task.close()
         if watchdog is not None:
-            with contextlib.suppress(nidaqmx.errors.Error):
+            with contextlib.suppress(nidaqmx.errors.Error, ValueError):
                 watchdog.close()
 
 
@@ -165,6 +185,7 @@ class NidaqCoilOutput:
         writer_factory: Callable[..., Any] = AnalogMultiChannelWriter,
         after_write: Callable[[], None] = lambda: None,
         enable_line: str = "",
+        watchdog_timeout_s: float = 0.5,
         watchdog_factory: Callable[..., Any] = WatchdogTask,
     ) -> None:
         if len(channels) != 3:
@@ -178,13 +199,9 @@ class NidaqCoilOutput:
         self._task_factory = task_factory
         self._writer_factory = writer_factory
         self._after_write = after_write  # a heartbeat: each chunk reached the device
-        # the watchdog's timeout: five updates, as the supervisor's heartbeat, 100 ms at least
         self.enable_line = (
             EnableLine(
-                f"{device}/{enable_line}",
-                task_factory,
-                watchdog_factory,
-                max(5 * 3 * self.chunk_samples / rate_hz, 0.1),
+                f"{device}/{enable_line}", task_factory, watchdog_factory, watchdog_timeout_s
             )
             if enable_line
             else None
@@ -282,7 +299,7 @@ class NidaqCoilOutput:
             try:
                 self._writer.write_many_sample(self._next_chunk(), timeout=self._timeout_s)
                 if self.enable_line is not None:
-                    self.enable_line.keep_alive()
+                    self.enable_line.streamed()
             except nidaqmx.errors.Error as error:
                 self._fail(error)
                 return

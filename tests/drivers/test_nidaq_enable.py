@@ -22,6 +22,7 @@ def coil_output(address: str):
     options, close = grpc_session(address)
     output = NidaqCoilOutput(
         "Dev1",
+        chunk_s=0.04,  # slack: the device and this client share one process here
         task_factory=functools.partial(nidaqmx.Task, grpc_options=options),
         watchdog_factory=functools.partial(WatchdogTask, grpc_options=options),
         enable_line="port0/line0",
@@ -39,7 +40,7 @@ def test_enable_is_high_while_streaming_and_low_after(model, watchdog):
         output.start()
         assert daqmx.line(LINE)
         assert output.enable_line.watchdog is watchdog
-        time.sleep(0.5)  # the watchdog (150 ms) is kept alive by the stream
+        time.sleep(1.0)  # the watchdog (0.5 s) is kept alive by the stream
         assert daqmx.line(LINE)
         output.stop()
         assert not daqmx.line(LINE)

@@ -4,7 +4,7 @@ SCPI server), so that the server's death does not end them: kill -9, SIGSTOP and
 thread blocked on purpose, each in ACOUSTIC, leave the coils at 0 V, the amplifiers' Enable
 line low and the generator off within 1 s; the run's log says what the supervisor did; the
 catalog marks the run interrupted with the frames it holds. SIGTERM stops both in order. With
-the supervisor killed too, the card's watchdog timer still drops the Enable line."""
+the supervisor frozen too, the card's watchdog timer still drops the Enable line."""
 
 import json
 import os
@@ -131,21 +131,22 @@ def test_sigterm_stops_server_and_supervisor_in_order(tmp_path, instruments):
     assert "made safe in" not in log  # the server switched off itself: nothing left to do
 
 
-def test_with_the_supervisor_dead_too_the_watchdog_timer_drops_the_enable_line(
+def test_with_the_supervisor_frozen_too_the_watchdog_timer_drops_the_enable_line(
     tmp_path, instruments
 ):
     supervisor, port = supervised(tmp_path, instruments)
     try:
         in_acoustic(port)
+        wait_for(lambda: any(instruments.coils_v))
         assert instruments.amplifiers_enabled
-        server = server_pid(supervisor)
-        supervisor.kill()  # nothing left to make anything safe: a power cut of the PC, say
-        supervisor.wait(timeout=10)
+        supervisor.send_signal(signal.SIGSTOP)  # nothing left to make anything safe: the PC hangs
         killed_at = time.monotonic()
-        os.kill(server, signal.SIGKILL)
+        os.kill(server_pid(supervisor), signal.SIGKILL)
         wait_for(lambda: not instruments.amplifiers_enabled, timeout_s=10, interval_s=0.002)
-        assert time.monotonic() - killed_at < SAFE_WITHIN_S  # 150 ms: 5 coil updates
-        # the amplifiers are disabled; what the card holds is no longer a current
-        assert instruments.generator.output.output_on  # only software could reach it
+        assert time.monotonic() - killed_at < SAFE_WITHIN_S  # its timeout: 0.5 s
+        # the amplifiers are disabled by the card alone; the generator only software can reach
+        assert instruments.generator.output.output_on
+        assert any(instruments.coils_v)  # held, but no longer a current
     finally:
-        stop_server(supervisor)
+        supervisor.kill()
+        supervisor.wait(timeout=10)
