@@ -63,30 +63,35 @@ def grpc_task_factory(address: str) -> tuple[Callable[[], Any], Callable[[], Non
     return functools.partial(nidaqmx.Task, grpc_options=options), close
 
 
+def _write_on_demand(
+    task_factory: Callable[[], Any], add_channels: Callable[[Any], object], data: Any
+) -> None:
+    """`data` written now from a fresh task with the channels `add_channels` gives it, then
+    the task closed (nidaqmx's errors raised: a caller that can do nothing more suppresses)."""
+    task = task_factory()
+    try:
+        add_channels(task)
+        task.write(data, auto_start=True)
+    finally:
+        with contextlib.suppress(nidaqmx.errors.Error):
+            task.close()
+
+
 def write_zero_volts(
     task_factory: Callable[[], Any], physical_channels: Sequence[str], range_v: float
 ) -> None:
-    """0 V on every channel now, by an on-demand write from a fresh task (nidaqmx's errors
-    are raised: a caller that can do nothing more suppresses them)."""
-    task = task_factory()
-    try:
+    """0 V on every channel now."""
+
+    def add(task: Any) -> None:
         for channel in physical_channels:
             task.ao_channels.add_ao_voltage_chan(channel, min_val=-range_v, max_val=range_v)
-        task.write([0.0] * len(physical_channels), auto_start=True)
-    finally:
-        with contextlib.suppress(nidaqmx.errors.Error):
-            task.close()
+
+    _write_on_demand(task_factory, add, [0.0] * len(physical_channels))
 
 
 def write_line(task_factory: Callable[[], Any], line: str, level: bool) -> None:
-    """A digital line set now, by an on-demand write from a fresh task (errors raised)."""
-    task = task_factory()
-    try:
-        task.do_channels.add_do_chan(line)
-        task.write(level, auto_start=True)
-    finally:
-        with contextlib.suppress(nidaqmx.errors.Error):
-            task.close()
+    """A digital line set now."""
+    _write_on_demand(task_factory, lambda task: task.do_channels.add_do_chan(line), level)
 
 
 def reset_device(device: str, grpc_options: nidaqmx.GrpcSessionOptions | None = None) -> None:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import errno
 import json
 import logging
 import os
@@ -68,6 +69,7 @@ TELEMETRY_COLUMNS = [
     "truth_y_mm",
     "truth_z_mm",
 ]
+FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT)
 _START = object()  # a request to start recording at the next frame
 _CLOSE = object()
 
@@ -209,14 +211,15 @@ class Recorder:
         catalog: Catalog,
         config: dict[str, Any],
         fps: float,
-        segment_s: float = 2.0,
-        *,
-        disk: DataDisk | None = None,
-        on_disk_full: Callable[[str], None] = lambda _: None,
+        segment_s: float,
+        disk: DataDisk,
+        on_failure: Callable[[str], None],
     ) -> None:
+        """`on_failure(cause)` is called once, on this writer's thread, when recording
+        stops for good (a full or failing disk)."""
         self.runs_root = data_root / "runs"
-        self.disk = disk or DataDisk(data_root, 0)
-        if self.disk.full is None:
+        self.disk = disk
+        if disk.full is None:
             self.runs_root.mkdir(parents=True, exist_ok=True)
         self.catalog = catalog
         self.config = config
@@ -224,7 +227,7 @@ class Recorder:
         self.segment_s = segment_s
         self.campaign_id: str | None = None  # runs made while a campaign runs belong to it
         self.active: Run | None = None
-        self._on_disk_full = on_disk_full
+        self._on_failure = on_failure
         self._last: Snapshot | None = None
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._start_requested = False
@@ -249,7 +252,9 @@ class Recorder:
             try:
                 self._handle(item)
             except (OSError, sqlite3.Error) as error:  # the disk is full, or failing
-                self._disk_full(f"writing the record failed: {error}")
+                full = getattr(error, "errno", None) in FULL_ERRNOS or "full" in str(error)
+                what = "data disk full" if full else "recording failed"
+                self._recording_failed(f"{what}: writing the record failed: {error}")
             except Exception:
                 log.exception("recording failed")
             if item is _CLOSE:
@@ -275,16 +280,16 @@ class Recorder:
         if self.active.frames % max(1, round(self.fps)) == 0:  # once a second
             cause = self.disk.low()
             if cause is not None:
-                self._disk_full(cause)
+                self._recording_failed(f"data disk full: {cause}")
 
-    def _disk_full(self, cause: str) -> None:
+    def _recording_failed(self, cause: str) -> None:
         """FAULT asked for first (outputs off), then the reserve freed and the run ended with
         an event that says why; from now on nothing more is recorded."""
         first = self.disk.full is None
         self.disk.fill(cause)
         if first:
-            log.error("the data disk is full: %s", cause)
-            self._on_disk_full(f"data disk full: {cause}")
+            log.error("recording stopped: %s", cause)
+            self._on_failure(cause)
         run = self.active
         if run is None:
             return
@@ -293,7 +298,7 @@ class Recorder:
         with contextlib.suppress(OSError):
             run.event(Event(frame, time_s, "disk_full", detail))
         try:
-            self._finish("fault", f"data disk full: {cause}")
+            self._finish("fault", cause)
         except (OSError, sqlite3.Error):
             log.exception("could not close the run on a full disk")
             self.active = None

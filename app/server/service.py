@@ -1,10 +1,12 @@
 """The running rig behind the API: the engine in its own thread, the recorder, the catalog, the
 campaign queue, the operator lock, and the fan-out of telemetry to WebSocket clients.
 
-Start-up: the catalog marks runs and campaigns a crash left open as interrupted, the rig is
-assembled (outputs zero and off), the engine thread starts. `close()`: campaigns stop, the
-engine stops (transducer off, coils ramped to zero), the open run is closed, the catalog
-updated — the same on SIGINT/SIGTERM (uvicorn's lifespan) as on any error.
+Start-up: the catalog marks runs and campaigns a crash left open as interrupted (on a full
+disk nothing is written: the service is read-only), the rig is assembled (outputs zero and
+off), the engine thread starts, and a supervisor, if one started this process, is told the
+rig is up. `close()`: campaigns stop, the engine stops (transducer off, coils ramped to zero),
+the open run is closed, the catalog updated — the same on SIGINT/SIGTERM (uvicorn's lifespan)
+as on any error.
 """
 
 from __future__ import annotations
@@ -299,7 +301,7 @@ class Service:
                 config.camera.fps,
                 config.server.video_segment_s,
                 disk=self.disk,
-                on_disk_full=self._disk_full,
+                on_failure=self._recording_failed,
             )
             self.engine.subscribe(self.recorder)
             self.hub = Hub()
@@ -323,7 +325,7 @@ class Service:
             engine.subscribe(lambda m: heartbeat.beat() if isinstance(m, Snapshot) else None)
         heartbeat.hello(self.rig.coils.update_latency_s)
 
-    def _disk_full(self, cause: str) -> None:
+    def _recording_failed(self, cause: str) -> None:
         """On the recorder's thread: the campaign stops, the engine goes to FAULT."""
         self.campaigns.abort_active()
         self.engine.submit(ExternalFault(cause))

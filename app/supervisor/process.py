@@ -39,7 +39,9 @@ def say(message: str) -> None:
 
 
 def supervise(server_command: Sequence[str], config: RigConfig, data_root: Path) -> int:
-    """Run the server until it ends; its exit code, or 1 when it had to be made safe."""
+    """Run the server until it ends; its exit code, or 1 when it had to be made safe. Stop
+    signals are only noted (and passed on) until the end: a second Ctrl-C cannot interrupt
+    the making safe."""
     preload(config)
     received: list[int] = []
 
@@ -47,6 +49,24 @@ def supervise(server_command: Sequence[str], config: RigConfig, data_root: Path)
         received.append(number)
 
     previous = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS}
+    try:
+        monitor = HeartbeatMonitor(config.supervisor.engine_timeout_s, STOP_TIMEOUT_S)
+        child, cause = _run(server_command, monitor, received)
+        code = child.returncode
+        if cause is None and _orderly(code, monitor, received):
+            return 0  # the server switched its outputs off before it exited
+        if cause is None and not monitor.armed:
+            return code  # it ended before the rig was up: outputs as assembled, zero and off
+        return _make_safe(config, data_root, cause or _ending(code))
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+
+def _run(
+    server_command: Sequence[str], monitor: HeartbeatMonitor, received: list[int]
+) -> tuple[subprocess.Popen[bytes], str | None]:
+    """The server started and watched until it ended (or was killed, and why)."""
     read_end, write_end = os.pipe()
     try:
         child = subprocess.Popen(
@@ -58,18 +78,9 @@ def supervise(server_command: Sequence[str], config: RigConfig, data_root: Path)
         )
         os.close(write_end)
         say(f"server pid {child.pid}; outputs are made safe if it dies or hangs")
-        monitor = HeartbeatMonitor(config.supervisor.engine_timeout_s, STOP_TIMEOUT_S)
-        cause = _watch(child, read_end, monitor, received)
+        return child, _watch(child, read_end, monitor, received)
     finally:
         os.close(read_end)
-        for number, handler in previous.items():
-            signal.signal(number, handler)
-    code = child.returncode
-    if cause is None and _orderly(code, monitor, received):
-        return 0  # the server switched its outputs off before it exited
-    if cause is None and not monitor.armed:
-        return code  # it ended before the rig was up: outputs as assembled, zero and off
-    return _make_safe(config, data_root, cause or _ending(code))
 
 
 def _watch(

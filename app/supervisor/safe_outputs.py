@@ -18,7 +18,13 @@ GENERATOR_TIMEOUT_S = 0.5  # a generator that answers at all answers within mill
 
 def make_outputs_safe(config: RigConfig) -> list[str]:
     """Generator output off, then coils to 0 V; what was done (or why it could not be)."""
-    return [_generator_off(config), _coils_to_zero(config)]
+    done = []
+    for name, action in (("generator", _generator_off), ("coils", _coils_to_zero)):
+        try:
+            done.append(action(config))
+        except Exception as error:  # whatever failed here, the other output is still tried
+            done.append(f"{name}: COULD NOT make safe: {error!r}")
+    return done
 
 
 def _generator_off(config: RigConfig) -> str:
