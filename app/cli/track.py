@@ -1,8 +1,9 @@
 """`helixlab track VIDEO --out CSV`: the swimmer's position in every frame of a recorded video.
 
 Columns: frame, time_s, x_mm, y_mm, z_mm, found (x, y, z empty where it was not found). The
-regions, scale and pipeline come from --config (its camera and vision sections), else from the
-simulated rig's defaults; the flags override either. A summary is printed as JSON.
+regions, scale, conventions (x origin, the signs of y and z) and pipeline come from --config
+(its camera and vision sections), else from the simulated rig's defaults; the flags override
+either. The CSV's first line, a `#` comment, and the JSON summary state the conventions used.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
+import json
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +21,7 @@ import numpy as np
 from app.cli.output import ProgressBar, print_json
 from app.cli.ranges import quantity, writable_file
 from app.config import VisionConfig, load_config
-from app.loop.vision import estimate
+from app.loop.vision import conventions, estimate
 from app.rig import vision_settings
 from drivers.base import Frame, Region
 
@@ -57,6 +59,15 @@ def register(commands: Any) -> None:
     p.add_argument("--roi-xy", type=region, metavar="X,Y,W,H", help="the direct view (0-based)")
     p.add_argument("--roi-xz", type=region, metavar="X,Y,W,H", help="the mirrored view")
     p.add_argument("--mm-per-px", type=quantity(0, 100, above=True), help="scale of both views")
+    p.add_argument(
+        "--x-origin-mm",
+        type=quantity(-1e4, 1e4),
+        help="x at each region's column 0 (the simulated rig: -0.5)",
+    )
+    p.add_argument("--y-sign", type=int, choices=(1, -1), help="+1: y grows with the row")
+    p.add_argument(
+        "--z-sign", type=int, choices=(1, -1), help="+1: z grows with the row (the mirror: -1)"
+    )
     p.add_argument("--minor-axis-px", type=pair, metavar="A,B", help="accepted minor axis range")
     p.add_argument("--major-axis-px", type=pair, metavar="A,B", help="accepted major axis range")
     p.add_argument(
@@ -80,8 +91,12 @@ def run(args: argparse.Namespace) -> int:
         xy=args.roi_xy or settings.xy,
         xz=args.roi_xz or settings.xz,
         mm_per_px=args.mm_per_px or settings.mm_per_px,
+        x_origin_mm=settings.x_origin_mm if args.x_origin_mm is None else args.x_origin_mm,
+        y_sign=float(args.y_sign or settings.y_sign),
+        z_sign=float(args.z_sign or settings.z_sign),
         pipeline=VisionConfig.model_validate(settings.pipeline.model_dump() | pipeline),
     )
+    used = conventions(settings)
     video = cv2.VideoCapture(str(args.video))
     if not video.isOpened():
         raise ValueError(f"OpenCV cannot read the video {args.video}")
@@ -91,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
     found = number = 0
     try:
         with args.out.open("w", newline="") as out:
+            out.write(f"# conventions: {json.dumps(used)}\n")
             writer = csv.writer(out)
             writer.writerow(["frame", "time_s", "x_mm", "y_mm", "z_mm", "found"])
             while True:
@@ -119,6 +135,7 @@ def run(args: argparse.Namespace) -> int:
             "frames": number,
             "found": found,
             "found_fraction": found / number if number else None,
+            "conventions": used,
         }
     )
     return 0

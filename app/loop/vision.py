@@ -20,8 +20,10 @@ nothing, or two views that disagree on x, give "not found" — never a wrong pos
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
@@ -47,6 +49,22 @@ class VisionSettings:
     y_sign: float = 1.0
     z_sign: float = -1.0  # the mirror flips the x–z view
     pipeline: VisionConfig = field(default_factory=VisionConfig)
+
+
+def conventions(settings: VisionSettings) -> dict[str, Any]:
+    """How pixels become millimetres, for the record beside every position (a CSV's header,
+    a run's run.json): a reader needs them to compare positions across setups."""
+    return {
+        "mm_per_px": settings.mm_per_px,
+        "roi_xy": list(dataclasses.astuple(settings.xy)),
+        "roi_xz": list(dataclasses.astuple(settings.xz)),
+        "x_origin_mm": settings.x_origin_mm,
+        "y_sign": round(settings.y_sign),
+        "z_sign": round(settings.z_sign),
+        "x_mm": "x_origin_mm + column in the region × mm_per_px (up the channel; both views)",
+        "y_mm": "(row − roi_xy's middle row) × mm_per_px × y_sign",
+        "z_mm": "(row − roi_xz's middle row) × mm_per_px × z_sign (the mirrored view)",
+    }
 
 
 @dataclass(frozen=True)

@@ -130,7 +130,7 @@ class Run:
     def __init__(
         self,
         root: Path,
-        config: dict[str, Any],
+        about: dict[str, Any],
         fps: float,
         segment_s: float,
         reason: str,
@@ -156,7 +156,7 @@ class Run:
             "campaign_id": campaign_id,
             "fps": fps,
             "versions": versions(),
-            "config": config,
+            **about,
             "outcome": None,
         }
         self._write_header()
@@ -209,20 +209,21 @@ class Recorder:
         self,
         data_root: Path,
         catalog: Catalog,
-        config: dict[str, Any],
+        about: dict[str, Any],
         fps: float,
         segment_s: float,
         disk: DataDisk,
         on_failure: Callable[[str], None],
     ) -> None:
-        """`on_failure(cause)` is called once, on this writer's thread, when recording
-        stops for good (a full or failing disk)."""
+        """`about` goes into every run's header (the configuration, the conventions);
+        `on_failure(cause)` is called once, on this writer's thread, when recording stops for
+        good (a full or failing disk)."""
         self.runs_root = data_root / "runs"
         self.disk = disk
         if disk.full is None:
             self.runs_root.mkdir(parents=True, exist_ok=True)
         self.catalog = catalog
-        self.config = config
+        self.about = about
         self.fps = fps
         self.segment_s = segment_s
         self.campaign_id: str | None = None  # runs made while a campaign runs belong to it
@@ -321,7 +322,7 @@ class Recorder:
         if self.disk.full is not None:
             log.warning("not recording (%s): %s", reason, self.disk.full)
             return
-        run = Run(self.runs_root, self.config, self.fps, self.segment_s, reason, self.campaign_id)
+        run = Run(self.runs_root, self.about, self.fps, self.segment_s, reason, self.campaign_id)
         self.catalog.add_run(run.id, run.directory, self.campaign_id)
         self.active = run
 

@@ -28,7 +28,8 @@ from app.loop.clock import WallClock
 from app.loop.commands import Command, EmergencyStop, ExternalFault, Note, Stop
 from app.loop.engine import Engine
 from app.loop.telemetry import Event, Message, Snapshot
-from app.rig import Rig, assemble
+from app.loop.vision import conventions
+from app.rig import Rig, assemble, vision_settings
 from app.server.campaigns import Campaign, CampaignControl, CampaignRunner, ThreadedEngine
 from app.server.catalog import Catalog
 from app.server.disk import DataDisk
@@ -297,7 +298,10 @@ class Service:
             self.recorder = Recorder(
                 data_root,
                 self.catalog,
-                config.model_dump(mode="json"),
+                {
+                    "config": config.model_dump(mode="json"),
+                    "conventions": conventions(vision_settings(config)),
+                },
                 config.camera.fps,
                 config.server.video_segment_s,
                 disk=self.disk,

@@ -1,5 +1,6 @@
 """`helixlab track` on a recorded (lossless) video of the simulated camera, against shapely's
-exact silhouettes of the twin's swimmer in every frame."""
+exact silhouettes of the twin's swimmer in every frame; the conventions it used stated in the
+CSV and the summary, and changed by its flags."""
 
 import csv
 import json
@@ -46,6 +47,19 @@ def recording(tmp_path_factory):
     return path, np.array(truth)
 
 
+def read_track(path):
+    """The conventions (the first line's comment) and the rows."""
+    with path.open() as table:
+        comment = table.readline()
+        assert comment.startswith("# conventions: ")
+        return json.loads(comment.removeprefix("# conventions: ")), list(csv.DictReader(table))
+
+
+def positions(rows):
+    found = [r for r in rows if r["found"] == "1"]
+    return np.array([[float(r[k]) for k in ("x_mm", "y_mm", "z_mm")] for r in found])
+
+
 def test_every_frame_is_tracked_to_the_exact_silhouette(recording, tmp_path):
     video, truth = recording
     out = tmp_path / "track.csv"
@@ -54,7 +68,9 @@ def test_every_frame_is_tracked_to_the_exact_silhouette(recording, tmp_path):
     assert done.returncode == 0, done.stderr
     summary = json.loads(done.stdout)
     assert (summary["frames"], summary["found"]) == (FRAMES + BLANK, FRAMES)
-    rows = list(csv.DictReader(out.open()))
+    used, rows = read_track(out)
+    assert used == summary["conventions"]
+    assert (used["x_origin_mm"], used["y_sign"], used["z_sign"]) == (-0.5, 1, -1)
     assert list(rows[0]) == ["frame", "time_s", "x_mm", "y_mm", "z_mm", "found"]
     assert [float(r["time_s"]) for r in rows[:3]] == pytest.approx([0.0, 1 / 30, 2 / 30], abs=1e-6)
     got = np.array([[float(r[k]) for k in ("x_mm", "y_mm", "z_mm")] for r in rows[:FRAMES]])
@@ -73,3 +89,21 @@ def test_bad_input_is_one_clear_line(recording, tmp_path):
                        str(tmp_path / "o.csv"))  # fmt: skip
     assert too_big.returncode == 2
     assert "does not fit" in too_big.stderr
+
+
+def test_the_flags_set_the_conventions_and_the_output_says_so(recording, tmp_path):
+    video, _ = recording
+    default, flipped = tmp_path / "default.csv", tmp_path / "flipped.csv"
+    assert helixlab("track", str(video), "--out", str(default)).returncode == 0
+    done = helixlab("track", str(video), "--out", str(flipped), "--x-origin-mm", "1.0",
+                    "--y-sign", "-1", "--z-sign", "1")  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    used, rows = read_track(flipped)
+    assert (used["x_origin_mm"], used["y_sign"], used["z_sign"]) == (1.0, -1, 1)
+    assert json.loads(done.stdout)["conventions"] == used
+    before, after = positions(read_track(default)[1]), positions(rows)
+    assert after[:, 0] == pytest.approx(before[:, 0] + 1.5, abs=1e-5)  # from -0.5 to 1.0
+    assert after[:, 1:] == pytest.approx(-before[:, 1:], abs=1e-5)
+    refused = helixlab("track", str(video), "--out", str(flipped), "--z-sign", "2")
+    assert refused.returncode == 2
+    assert "invalid choice" in refused.stderr

@@ -52,6 +52,12 @@ def test_kill_9_mid_run_then_restart_marks_it_interrupted_and_keeps_its_files(tm
         server.wait(timeout=60)
     assert run["status"] == "interrupted"
     assert run["header"]["outcome"] == "interrupted"
+    conventions = run["header"]["conventions"]  # how its positions came from pixels
+    assert (conventions["x_origin_mm"], conventions["y_sign"], conventions["z_sign"]) == (
+        -0.5,
+        1,
+        -1,
+    )
     rows = list(csv.reader((run_dir / "telemetry.csv").open()))
     complete = [r for r in rows[1:] if len(r) == len(rows[0])]
     # the catalog and the header count what was kept, and end when it was written
