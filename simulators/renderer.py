@@ -15,6 +15,7 @@ exact ones); blur, a shadow and sensor noise are added on top.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
@@ -117,6 +118,36 @@ class RenderStyle:
     noise_sigma: float = 3.0
     shadow_offset_px: tuple[float, float] = (0.0, 0.0)
     shadow_depth: float = 0.0  # grey levels at full coverage; 0: no shadow
+    # the light, as a microscope's is: everything seen is multiplied by it
+    vignetting: float = 0.0  # fraction of the light lost at the image's corners (quadratic)
+    gradient: float = 0.0  # fraction lost from the first column to the last (linear)
+    shadow_band: tuple[float, float, float] = (0.0, 0.0, 0.0)  # depth, centre column, width px
+
+
+@functools.lru_cache(maxsize=8)
+def illumination(
+    height_px: int,
+    width_px: int,
+    vignetting: float,
+    gradient: float,
+    shadow_band: tuple[float, float, float],
+) -> NDArray[np.float32]:
+    """The light across the image (1: full): vignetting about the centre, a gradient along
+    the columns, and a soft-edged band of columns in shadow (a fixture across the channel)."""
+    rows = (np.arange(height_px) - 0.5 * (height_px - 1))[:, None]
+    columns = np.arange(width_px, dtype=float)[None, :]
+    centred = columns - 0.5 * (width_px - 1)
+    corner_sq = (0.5 * (height_px - 1)) ** 2 + (0.5 * (width_px - 1)) ** 2
+    light = 1.0 - vignetting * (rows**2 + centred**2) / corner_sq
+    light = light * (1.0 - gradient * columns / max(width_px - 1, 1))
+    depth, centre, width = shadow_band
+    if depth > 0 and width > 0:
+        edge = 0.25 * width  # the band's edges soften over a quarter of its width
+        inside = np.clip((0.5 * width - np.abs(columns - centre)) / edge + 0.5, 0.0, 1.0)
+        light = light * (1.0 - depth * inside)
+    lit: NDArray[np.float32] = np.ascontiguousarray(light, dtype=np.float32)
+    lit.setflags(write=False)
+    return lit
 
 
 def _fixed(points_px: FloatArray) -> NDArray[np.int32]:
@@ -246,6 +277,10 @@ def render(
             shadow = cv2.GaussianBlur(cv2.warpAffine(silhouette, shift, size), (0, 0), 3.0)
             patch -= style.shadow_depth * shadow
         patch[:] = patch * (1.0 - silhouette) + style.swimmer * silhouette
+    if style.vignetting or style.gradient or style.shadow_band[0]:
+        image *= illumination(
+            layout.height_px, layout.width_px, style.vignetting, style.gradient, style.shadow_band
+        )
     if style.blur_sigma_px > 0:
         image = np.asarray(cv2.GaussianBlur(image, (0, 0), style.blur_sigma_px), np.float32)
     if style.noise_sigma > 0:

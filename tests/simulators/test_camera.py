@@ -6,7 +6,7 @@ import pytest
 
 from drivers.base import InstrumentDisconnectedError, InstrumentTimeoutError
 from simulators.camera import SimulatedCamera
-from simulators.renderer import swimmer_outline
+from simulators.renderer import RenderStyle, illumination, swimmer_outline
 from simulators.twin.channel import Channel
 from simulators.twin.materials import fluid
 from simulators.twin.presets import printed_swimmer
@@ -103,3 +103,22 @@ def test_faults():
         camera.grab()
     camera.restore()
     assert camera.grab().number == 0
+
+
+def test_the_light_is_as_described():
+    """Vignetting about the centre, a gradient along the columns, a soft-edged shadow band."""
+    light = illumination(101, 201, 0.18, 0.0, (0.0, 0.0, 0.0))
+    assert light[50, 100] == pytest.approx(1.0)
+    assert light[0, 0] == light[100, 200] == pytest.approx(0.82)  # the corners
+    light = illumination(101, 201, 0.0, 0.10, (0.0, 0.0, 0.0))
+    assert light[:, 0] == pytest.approx(1.0)
+    assert light[:, 200] == pytest.approx(0.90)
+    light = illumination(101, 201, 0.0, 0.0, (0.10, 100.0, 40.0))
+    assert light[:, 100] == pytest.approx(0.90)  # inside the band
+    assert light[:, 60] == pytest.approx(1.0)  # beyond its soft edge (±20 px ± 5 px)
+    assert 0.90 < light[0, 80] < 1.0  # on it
+    twin = Twin(TwinConfig(swimmer=printed_swimmer(), fluid=fluid("glycerol")))
+    camera = SimulatedCamera(twin, style=RenderStyle(noise_sigma=0, vignetting=0.2), fps=30.0)
+    camera.open()
+    image = camera.grab().image.astype(float)
+    assert image[0, 0] == pytest.approx(235 * 0.8, abs=1)  # the scene, times the light
