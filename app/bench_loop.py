@@ -22,7 +22,7 @@ from app.config import RigConfig, VisionConfig
 from app.loop.clock import WallClock
 from app.loop.commands import Start
 from app.loop.engine import Engine
-from app.loop.vision import find_swimmer
+from app.loop.vision import BACKGROUND_COLUMNS, BACKGROUND_ROWS, find_swimmer
 from app.rig import assemble, vision_settings
 
 
@@ -54,7 +54,15 @@ def _skimage_find(region: NDArray[np.uint8], settings: VisionConfig) -> tuple[fl
     if best is None:
         return None
     rows, cols = best.coords.T
-    darkness = np.clip(np.median(region) - region[rows, cols].astype(float), 0.0, None)
+    top_row, left, bottom_row, right = best.bbox  # the light beside it, column by column
+    beside = [
+        ndimage.uniform_filter1d(np.median(band, axis=0), BACKGROUND_COLUMNS, mode="nearest")
+        for band in (region[max(0, top_row - BACKGROUND_ROWS) : top_row, left:right],
+                     region[bottom_row : bottom_row + BACKGROUND_ROWS, left:right])
+    ]  # fmt: skip
+    across = (rows - top_row + 0.5) / (bottom_row - top_row)
+    light = beside[0][cols - left] * (1 - across) + beside[1][cols - left] * across
+    darkness = np.clip(1.0 - region[rows, cols] / light, 0.0, None)
     return float(cols @ darkness / darkness.sum()), float(rows @ darkness / darkness.sum())
 
 

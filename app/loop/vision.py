@@ -9,9 +9,13 @@ lie in the configured ranges; take the one whose area is closest to the referenc
 
 One departure, measured: the binary component's centroid sits about 6 px (0.2 mm) tailward of
 the silhouette's, because dilation adds area in proportion to perimeter and the thin tail has
-most of it. So the centroid is the darkness-weighted one over the chosen component's pixels —
-weight = background grey − pixel grey, background the region's median — which is the
-silhouette's centroid to about 1 µm on clean frames (0.01 mm under a strong shadow).
+most of it. So the centroid is the darkness-weighted one over the chosen component's pixels,
+weight = 1 − pixel / background: the fraction of the light the swimmer takes, which does not
+depend on how much light there is. The background is the light beside the swimmer, column by
+column (`local_background`), not one grey for the region: under a microscope's uneven light
+(18 % vignetting, a 10 % gradient and a 10 % shadow band, noise, MJPG) the region's median
+grey and a difference of greys put x 0.045 mm RMS (0.063 max) off; this, 0.004 (0.015).
+On clean frames it is the silhouette's centroid to a few µm.
 
 Coordinates (shared with `simulators.renderer`): column c is x = x_origin + c·s; row r of a
 region of height H is lateral = (r − (H − 1)/2)·s·sign, s in mm per pixel. A view that finds
@@ -35,7 +39,9 @@ from drivers.base import Frame, Region
 # Dilating by a vertical then a horizontal 3-px line is dilating by their Minkowski sum, the
 # 3 × 3 square: one pass instead of two, the same pixels.
 LINES_3PX = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
-BACKGROUND_STRIDE = 8  # the background grey is the median of every 8th pixel each way
+FloatImage = NDArray[np.float32]
+BACKGROUND_ROWS = 8  # rows above and below the swimmer's box whose median is the light there
+BACKGROUND_COLUMNS = 9  # columns that median is averaged over, against the noise
 
 
 @dataclass(frozen=True)
@@ -147,8 +153,10 @@ def find_swimmer(region: NDArray[np.uint8], settings: VisionConfig) -> Blob | No
     if best is None:
         return None
     _, mask, (x, y, w, h), area, major, minor = best
-    background = float(np.median(region[::BACKGROUND_STRIDE, ::BACKGROUND_STRIDE]))
-    darkness = np.clip(background - region[y : y + h, x : x + w].astype(np.float32), 0.0, None)
+    background = local_background(region, x, y, w, h)
+    # the fraction of the light the swimmer takes, whatever the light there is
+    patch = region[y : y + h, x : x + w].astype(np.float32)
+    darkness = np.clip(1.0 - patch / np.maximum(background, 1.0), 0.0, None)
     weighted = cv2.moments(darkness * mask)
     if weighted["m00"] <= 0.0:
         return None  # a component no darker than the background is not the swimmer
@@ -159,6 +167,27 @@ def find_swimmer(region: NDArray[np.uint8], settings: VisionConfig) -> Blob | No
         major,
         minor,
     )
+
+
+def local_background(region: NDArray[np.uint8], x: int, y: int, w: int, h: int) -> FloatImage:
+    """The grey the box (x, y, w, h) would have without the swimmer: in each column, the median
+    of the rows just above the box and of those just below (averaged over a few columns),
+    interpolated linearly across the box. Light that changes along the channel is followed
+    where it changes; across the swimmer's few hundred µm it is nearly linear."""
+    # A box kept is clear of the region's border: there is a row or more on either side.
+    top = _light(region[max(0, y - BACKGROUND_ROWS) : y, x : x + w])
+    bottom = _light(region[y + h : y + h + BACKGROUND_ROWS, x : x + w])
+    across = ((np.arange(h, dtype=np.float32) + 0.5) / h)[:, None]  # 0 at the top, 1 at the bottom
+    return np.asarray(top + (bottom - top) * across, np.float32)
+
+
+def _light(rows: NDArray[np.uint8]) -> FloatImage:
+    """The median of each column of a few rows, then a running mean along them."""
+    ordered = np.sort(rows, axis=0).astype(np.float32)
+    count = len(ordered)
+    median = (0.5 * (ordered[(count - 1) // 2] + ordered[count // 2]))[None, :]
+    smooth = cv2.blur(median, (BACKGROUND_COLUMNS, 1), borderType=cv2.BORDER_REPLICATE)
+    return np.asarray(smooth[0], np.float32)
 
 
 def estimate(frame: Frame, settings: VisionSettings) -> Estimate:

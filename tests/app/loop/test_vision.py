@@ -22,6 +22,17 @@ SETTINGS = VisionSettings(xy=Region(0, 0, 575, 284), xz=Region(0, 475, 575, 264)
 HARSH = RenderStyle(
     noise_sigma=6.0, blur_sigma_px=1.5, shadow_offset_px=(4.0, 6.0), shadow_depth=40.0
 )
+# a real microscope's light: 18 % vignetting, a 10 % gradient along the channel, a 10 % shadow
+# band across it (its edges soft over 30 px), noise σ 5 and a slight blur
+UNEVEN = RenderStyle(
+    noise_sigma=5.0, blur_sigma_px=1.0, vignetting=0.18, gradient=0.10, shadow_band=(0.10, 300, 120)
+)
+
+
+def mjpg(image, quality=90):
+    """What a camera's MJPG stream makes of the frame."""
+    _, encoded = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, quality])
+    return cv2.imdecode(encoded, cv2.IMREAD_GRAYSCALE)
 
 
 def snapshot(position_m, axis, roll_rad, style, seed):
@@ -53,6 +64,23 @@ def test_position_is_the_silhouettes_centroid_within_0_03_mm_rms(style):
         errors.append(np.subtract(found.position_mm, exact_position_mm(outline)))
     rms_mm = np.sqrt(np.mean(np.square(errors), axis=0))
     assert np.all(rms_mm <= 0.03), rms_mm
+
+
+def test_uneven_light_and_compression_do_not_move_the_position():
+    """The darkness weight is the fraction of the light taken, against the light beside the
+    swimmer in each column: the regional median grey made x 0.04 mm RMS wrong here (0.06 max)."""
+    rng = np.random.default_rng(7)  # the poses of the test above, all found on clean frames
+    errors = []
+    for seed in range(24):
+        frame, outline = snapshot(*random_pose(rng), UNEVEN, seed)
+        found = estimate(Frame(frame.number, frame.timestamp_s, mjpg(frame.image)), SETTINGS)
+        assert found.found, f"pose {seed} not found"
+        errors.append(np.subtract(found.position_mm, exact_position_mm(outline)))
+    assert np.sqrt(np.mean(np.square(errors), axis=0)) == pytest.approx([0, 0, 0], abs=0.020)
+    assert np.abs(errors).max(axis=0) == pytest.approx([0, 0, 0], abs=0.060)
+    for seed in range(6):  # the same light, nobody in view
+        beyond, _ = snapshot(np.array([25e-3, 0.0, 0.0]), [1.0, 0.0, 0.0], 0.0, UNEVEN, seed)
+        assert not estimate(Frame(0, 0.0, mjpg(beyond.image)), SETTINGS).found
 
 
 def test_out_of_view_is_not_found_never_a_wrong_position():
