@@ -17,9 +17,9 @@ Faults can be injected: an underflow, writes that time out, the device removed, 
 
 Digital output lines ("Dev1/port0/line0") are written on demand. A device with a watchdog timer
 (the PCIe-6738, not the M Series PCI-6259) runs watchdog tasks: started, each must be reset
-within its timeout, else it expires and drives its lines to their expiration states, and writes
-to those lines fail (-200678) until the expiration is cleared, the task cleared or the device
-reset.
+within its timeout, else it expires and drives its lines to their expiration states; writes
+to those lines fail (-200678), and so does resetting it (-200644), until the expiration is
+cleared, the task cleared or the device reset.
 """
 
 from __future__ import annotations
@@ -54,6 +54,7 @@ OPERATION_TIMED_OUT = -200474
 NUM_CHANNELS_MISMATCH = -200463
 WATCHDOG_TIMER_NOT_SUPPORTED = -200662
 WRITE_FAILED_BECAUSE_WATCHDOG_EXPIRED = -200678
+CANT_RESET_EXPIRED_WATCHDOG = -200644
 
 # NI-DAQmx constants (nidaqmx.constants), likewise
 CONTINUOUS, FINITE = 10123, 10178
@@ -487,6 +488,11 @@ class SimulatedDaqmx:
             self._expire_watchdogs()
             if clear_expiration:
                 watchdog.expired = False
+            elif watchdog.expired:
+                raise DaqmxError(
+                    CANT_RESET_EXPIRED_WATCHDOG,
+                    "The watchdog timer expired: clear the expiration before resetting it.",
+                )
             watchdog.reset_s = self.clock.now_s()
 
     def _watchdog(self, name: str) -> Watchdog:

@@ -60,6 +60,9 @@ def test_a_watchdog_reset_in_time_holds_off_and_one_left_alone_drops_the_line(
         with pytest.raises(DaqError) as refused:
             enable.write(True)
         assert refused.value.error_code == -200678
+        with pytest.raises(DaqError) as late:
+            watchdog.reset_timer()  # too late: it has expired
+        assert late.value.error_code == -200644
         watchdog.clear_expiration()
         enable.write(True)
         assert daqmx.line(LINE)
