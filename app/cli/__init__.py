@@ -13,6 +13,7 @@ from collections.abc import Sequence
 
 from app.cli import (
     bench,
+    calibrate,
     campaign,
     check_rig,
     force,
@@ -29,7 +30,17 @@ def build_parser() -> argparse.ArgumentParser:
         description="Control software and physics twin of a magneto-acoustic microswimmer rig.",
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (force, simulate, bench, sim_instrument, check_rig, campaign, track, serve):
+    for module in (
+        force,
+        simulate,
+        bench,
+        sim_instrument,
+        check_rig,
+        campaign,
+        track,
+        calibrate,
+        serve,
+    ):
         module.register(commands)
     return parser
 

@@ -15,11 +15,9 @@ import json
 from pathlib import Path
 from typing import Any
 
-import cv2
-import numpy as np
-
-from app.cli.output import ProgressBar, print_json
+from app.cli.output import print_json
 from app.cli.ranges import quantity, writable_file
+from app.cli.video import GreyVideo, check_fits
 from app.config import VisionConfig, load_config
 from app.loop.vision import conventions, estimate
 from app.rig import vision_settings
@@ -97,52 +95,27 @@ def run(args: argparse.Namespace) -> int:
         pipeline=VisionConfig.model_validate(settings.pipeline.model_dump() | pipeline),
     )
     used = conventions(settings)
-    video = cv2.VideoCapture(str(args.video))
-    if not video.isOpened():
-        raise ValueError(f"OpenCV cannot read the video {args.video}")
-    total = int(video.get(cv2.CAP_PROP_FRAME_COUNT))
-    fps = video.get(cv2.CAP_PROP_FPS)
-    bar = ProgressBar(total, args.video.name)
-    found = number = 0
-    try:
-        with args.out.open("w", newline="") as out:
-            out.write(f"# conventions: {json.dumps(used)}\n")
-            writer = csv.writer(out)
-            writer.writerow(["frame", "time_s", "x_mm", "y_mm", "z_mm", "found"])
-            while True:
-                ok, image = video.read()
-                if not ok:
-                    break
-                grey = np.asarray(
-                    cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image,
-                    dtype=np.uint8,
-                )
-                _check_fits(grey.shape, settings.xy, settings.xz)
-                time_s = number / fps if fps > 0 else video.get(cv2.CAP_PROP_POS_MSEC) / 1e3
-                seen = estimate(Frame(number, time_s, grey), settings)
-                cells = ["" if v is None else f"{v:.5f}" for v in seen.position_mm or (None,) * 3]
-                writer.writerow([number, f"{time_s:.6f}", *cells, int(seen.found)])
-                found += seen.found
-                number += 1
-                bar.update(number)
-    finally:
-        video.release()
-        bar.close()
+    video = GreyVideo(args.video)  # a video OpenCV cannot read: said before the CSV is made
+    found = frames = 0
+    with args.out.open("w", newline="") as out:
+        out.write(f"# conventions: {json.dumps(used)}\n")
+        writer = csv.writer(out)
+        writer.writerow(["frame", "time_s", "x_mm", "y_mm", "z_mm", "found"])
+        for number, time_s, grey in video:
+            check_fits(grey.shape, settings.xy, settings.xz)
+            seen = estimate(Frame(number, time_s, grey), settings)
+            cells = ["" if v is None else f"{v:.5f}" for v in seen.position_mm or (None,) * 3]
+            writer.writerow([number, f"{time_s:.6f}", *cells, int(seen.found)])
+            found += seen.found
+            frames += 1
     print_json(
         {
             "video": str(args.video),
             "out": str(args.out),
-            "frames": number,
+            "frames": frames,
             "found": found,
-            "found_fraction": found / number if number else None,
+            "found_fraction": found / frames if frames else None,
             "conventions": used,
         }
     )
     return 0
-
-
-def _check_fits(shape: tuple[int, ...], *regions: Region) -> None:
-    height, width = shape[:2]
-    for r in regions:
-        if r.x + r.width > width or r.y + r.height > height:
-            raise ValueError(f"the region {r} does not fit the video's {width}×{height} frames")

@@ -1,0 +1,127 @@
+"""`helixlab calibrate scale IMAGE_OR_VIDEO --out FRAGMENT.toml`: the camera's mm per pixel and
+its two regions, measured from the channel's walls (the channel's inner diameter is known:
+[channel] diameter_mm, or --diameter-mm).
+
+A video is reduced to the per-pixel median of up to 31 frames spread over it (a moving
+swimmer leaves it; the walls stay). The regions keep their configured size and are centred
+on their walls. The fragment is a `[camera]` section to paste into the rig's TOML, with the
+measurement in its comments; the summary (JSON) gives each view's walls, scale, uncertainty
+and tilt.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import itertools
+import math
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from app.calibration.scale import ViewScale, measure
+from app.cli.output import print_json
+from app.cli.ranges import quantity, writable_file
+from app.cli.video import GreyVideo, check_fits
+from app.config import load_config
+from drivers.base import Region
+
+SAMPLED_FRAMES = 31
+
+
+def register(commands: Any) -> None:
+    p = commands.add_parser(
+        "calibrate",
+        help="measure the rig's constants from the rig (scale: from the channel's walls)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    what = p.add_subparsers(dest="what", required=True, metavar="WHAT")
+    scale = what.add_parser("scale", help="mm per pixel and both regions, from the walls")
+    scale.add_argument("source", type=Path, help="an image or a video OpenCV can read")
+    scale.add_argument("--out", type=writable_file, required=True, help="the TOML fragment")
+    scale.add_argument("--config", type=Path, help="the rig's TOML (regions, channel)")
+    scale.add_argument(
+        "--diameter-mm",
+        type=quantity(0, 1000, above=True),
+        help="the channel's inner diameter (default: [channel] diameter_mm)",
+    )
+    scale.set_defaults(handler=run_scale)
+
+
+def run_scale(args: argparse.Namespace) -> int:
+    config = load_config(args.config)
+    diameter_mm = args.diameter_mm or config.channel.diameter_mm
+    image = read_still(args.source)
+    xy_region, xz_region = Region(*config.camera.roi_xy), Region(*config.camera.roi_xz)
+    check_fits(image.shape, xy_region, xz_region)
+    xy, xz = measure(image, diameter_mm, xy_region, xz_region)
+    weights = [1.0 / max(v.error_mm_per_px, 1e-12) ** 2 for v in (xy, xz)]
+    mm_per_px = (weights[0] * xy.mm_per_px + weights[1] * xz.mm_per_px) / sum(weights)
+    error = max(1.0 / math.sqrt(sum(weights)), abs(xy.mm_per_px - xz.mm_per_px) / 2)
+    args.out.write_text(_fragment(args.source, diameter_mm, mm_per_px, error, xy, xz))
+    print_json(
+        {
+            "source": str(args.source),
+            "out": str(args.out),
+            "diameter_mm": diameter_mm,
+            "mm_per_px": mm_per_px,
+            "mm_per_px_error": error,  # the larger of the fit's and half the views' difference
+            "views": {"xy": _summary(xy), "xz": _summary(xz)},
+        }
+    )
+    return 0
+
+
+def read_still(source: Path) -> NDArray[np.float64]:
+    """An image, or the per-pixel median of frames spread over a video; grey, as floats."""
+    image = cv2.imread(str(source), cv2.IMREAD_GRAYSCALE) if source.is_file() else None
+    if image is not None:
+        return image.astype(np.float64)
+    if not source.is_file():
+        raise ValueError(f"cannot read {source}: no such file")
+    video = GreyVideo(source)
+    every = max(1, video.frame_count // SAMPLED_FRAMES)
+    sampled = (grey for number, _, grey in video if number % every == 0)
+    frames = list(itertools.islice(sampled, SAMPLED_FRAMES))
+    if not frames:
+        raise ValueError(f"{source} has no frames")
+    return np.median(np.stack(frames), axis=0)
+
+
+def _summary(view: ViewScale) -> dict[str, Any]:
+    return {
+        "walls_row_px": [w.row_px for w in view.walls],
+        "walls_error_px": [w.error_px for w in view.walls],
+        "mm_per_px": view.mm_per_px,
+        "mm_per_px_error": view.error_mm_per_px,
+        "tilt_deg": view.tilt_deg,
+        "region": list(dataclasses.astuple(view.region)),
+    }
+
+
+def _fragment(
+    source: Path, diameter_mm: float, mm_per_px: float, error: float, xy: ViewScale, xz: ViewScale
+) -> str:
+    def walls(view: ViewScale) -> str:
+        top, bottom = view.walls
+        return (
+            f"walls at rows {top.row_px:.2f} and {bottom.row_px:.2f} px, "
+            f"{view.mm_per_px:.6f} ± {view.error_mm_per_px:.6f} mm/px, "
+            f"tilt {view.tilt_deg:.3f}°"
+        )
+
+    when = datetime.now(UTC).isoformat(timespec="seconds")
+    return (
+        f"# helixlab calibrate scale {source.name} ({when}), a {diameter_mm:g} mm channel\n"
+        f"# x–y view: {walls(xy)}\n"
+        f"# x–z view: {walls(xz)}\n"
+        "[camera]\n"
+        f"mm_per_px = {mm_per_px:.6g}  # ± {error:.2g}\n"
+        f"roi_xy = {list(dataclasses.astuple(xy.region))}\n"
+        f"roi_xz = {list(dataclasses.astuple(xz.region))}\n"
+    )
