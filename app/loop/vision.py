@@ -7,7 +7,12 @@ shadow allow, at half the time); dilate with a vertical and a horizontal 3-px li
 the channel walls that span it); keep components whose ellipse axes (regionprops' definition)
 lie in the configured ranges; take the one whose area is closest to the reference area.
 
-One departure, measured: the binary component's centroid sits about 6 px (0.2 mm) tailward of
+Two departures. A swimmer touching a wall line makes one contour with it, which the border
+clearing took away: a contour that spans the region has the rows it fills from side to side
+(the wall) cut away, and what remains is a candidate like any other (its centroid then misses
+the few rows it had on the wall: 10 µm at most in the tests).
+
+The other, measured: the binary component's centroid sits about 6 px (0.2 mm) tailward of
 the silhouette's, because dilation adds area in proportion to perimeter and the thin tail has
 most of it. So the centroid is the darkness-weighted one over the chosen component's pixels,
 weight = 1 − pixel / background: the fraction of the light the swimmer takes, which does not
@@ -26,8 +31,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import cv2
 import numpy as np
@@ -40,6 +46,7 @@ from drivers.base import Frame, Region
 # 3 × 3 square: one pass instead of two, the same pixels.
 LINES_3PX = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
 FloatImage = NDArray[np.float32]
+WALL_SPAN = 0.9  # a component filling rows across this much of the region's width: a wall
 BACKGROUND_ROWS = 8  # rows above and below the swimmer's box whose median is the light there
 BACKGROUND_COLUMNS = 9  # columns that median is averaged over, against the noise
 
@@ -129,17 +136,11 @@ def find_swimmer(region: NDArray[np.uint8], settings: VisionConfig) -> Blob | No
     edges = cv2.Canny(smooth, settings.canny_low, settings.canny_high, L2gradient=True)
     edges = cv2.dilate(edges, LINES_3PX)
     contours, _ = cv2.findContours(edges, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    height, width = region.shape
-    # the best match so far: area mismatch, filled mask, bounding box, area, major, minor axis
-    best: tuple[float, NDArray[np.uint8], tuple[int, int, int, int], float, float, float] | None
-    best = None
-    for contour in contours:
-        x, y, w, h = cv2.boundingRect(contour)
-        if x == 0 or y == 0 or x + w == width or y + h == height:
-            continue  # border clearing
-        mask = np.zeros((h, w), np.uint8)
-        cv2.drawContours(mask, [contour], -1, 1, cv2.FILLED, offset=(-x, -y))  # holes filled
-        moments = cv2.moments(mask, binaryImage=True)
+    # the best match so far: area mismatch, the candidate, area, major, minor axis
+    best: tuple[float, Candidate, float, float, float] | None = None
+    smallest_px = math.pi / 4 * settings.minor_axis_px[0] * settings.major_axis_px[0]
+    for candidate in _candidates(contours, region.shape, smallest_px):
+        moments = cv2.moments(candidate.mask, binaryImage=True)
         major, minor = _axes_px(moments)
         low, high = settings.minor_axis_px
         if not low <= minor <= high:
@@ -149,15 +150,16 @@ def find_swimmer(region: NDArray[np.uint8], settings: VisionConfig) -> Blob | No
             continue
         mismatch = abs(moments["m00"] - settings.ref_area_px)
         if best is None or mismatch < best[0]:
-            best = (mismatch, mask, (x, y, w, h), moments["m00"], major, minor)
+            best = (mismatch, candidate, moments["m00"], major, minor)
     if best is None:
         return None
-    _, mask, (x, y, w, h), area, major, minor = best
-    background = local_background(region, x, y, w, h)
+    _, chosen, area, major, minor = best
+    x, y, w, h = chosen.box
+    background = local_background(region, x, y, w, h, chosen.wall)
     # the fraction of the light the swimmer takes, whatever the light there is
     patch = region[y : y + h, x : x + w].astype(np.float32)
     darkness = np.clip(1.0 - patch / np.maximum(background, 1.0), 0.0, None)
-    weighted = cv2.moments(darkness * mask)
+    weighted = cv2.moments(darkness * chosen.mask)
     if weighted["m00"] <= 0.0:
         return None  # a component no darker than the background is not the swimmer
     return Blob(
@@ -169,14 +171,70 @@ def find_swimmer(region: NDArray[np.uint8], settings: VisionConfig) -> Blob | No
     )
 
 
-def local_background(region: NDArray[np.uint8], x: int, y: int, w: int, h: int) -> FloatImage:
+@dataclass(frozen=True)
+class Candidate:
+    """A filled component that may be the swimmer, before its axes are looked at."""
+
+    box: tuple[int, int, int, int]  # x, y, width, height in the region
+    mask: NDArray[np.uint8]  # filled, the box's size
+    wall: Literal["above", "below"] | None = None  # a wall it touched, cut away there
+
+
+def _candidates(
+    contours: Sequence[Any], shape: tuple[int, int], smallest_px: float
+) -> Iterator[Candidate]:
+    """Each contour filled, those touching the region's border cleared (the lab's pipeline).
+    A contour that spans the region is a wall line, or a wall and a swimmer touching it: the
+    rows it fills from side to side (the wall) are cut away, and what is left of at least
+    `smallest_px` (the smallest ellipse the axis ranges allow) is looked at."""
+    height, width = shape
+
+    def inside(x: int, y: int, w: int, h: int) -> bool:
+        return x > 0 and y > 0 and x + w < width and y + h < height
+
+    for contour in contours:
+        x, y, w, h = cv2.boundingRect(contour)
+        if not inside(x, y, w, h) and w < WALL_SPAN * width:
+            continue  # border clearing
+        mask = np.zeros((h, w), np.uint8)
+        cv2.drawContours(mask, [contour], -1, 1, cv2.FILLED, offset=(-x, -y))  # holes filled
+        if inside(x, y, w, h):
+            yield Candidate((x, y, w, h), mask)
+            continue
+        walls = np.flatnonzero(mask.mean(axis=1) >= WALL_SPAN)
+        if not len(walls):
+            continue
+        mask[walls] = 0
+        _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        large = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] >= smallest_px)
+        for k in large[large > 0]:  # label 0: the rest
+            px, py, pw, ph = (int(v) for v in stats[k, :4])
+            if inside(x + px, y + py, pw, ph):
+                part = (labels[py : py + ph, px : px + pw] == k).astype(np.uint8)
+                side: Literal["above", "below"] = "below" if walls.min() >= py + ph else "above"
+                yield Candidate((x + px, y + py, pw, ph), part, side)
+
+
+def local_background(
+    region: NDArray[np.uint8],
+    x: int,
+    y: int,
+    w: int,
+    h: int,
+    wall: Literal["above", "below"] | None = None,
+) -> FloatImage:
     """The grey the box (x, y, w, h) would have without the swimmer: in each column, the median
     of the rows just above the box and of those just below (averaged over a few columns),
     interpolated linearly across the box. Light that changes along the channel is followed
     where it changes; across the swimmer's few hundred µm it is nearly linear."""
     # A box kept is clear of the region's border: there is a row or more on either side.
+    # Beside a wall, the wall is not the light: the other side's is taken for both.
     top = _light(region[max(0, y - BACKGROUND_ROWS) : y, x : x + w])
     bottom = _light(region[y + h : y + h + BACKGROUND_ROWS, x : x + w])
+    if wall == "above":
+        top = bottom
+    elif wall == "below":
+        bottom = top
     across = ((np.arange(h, dtype=np.float32) + 0.5) / h)[:, None]  # 0 at the top, 1 at the bottom
     return np.asarray(top + (bottom - top) * across, np.float32)
 

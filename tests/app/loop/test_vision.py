@@ -83,6 +83,23 @@ def test_uneven_light_and_compression_do_not_move_the_position():
         assert not estimate(Frame(0, 0.0, mjpg(beyond.image)), SETTINGS).found
 
 
+@pytest.mark.parametrize(
+    "lateral_mm",
+    [(0.9, 0.0), (1.0, 0.0), (1.1, 0.0), (0.0, 1.0), (-0.3, -1.05)],
+    ids=["y0.9", "y1.0", "y1.1", "z1.0", "z-1.05"],
+)
+def test_a_swimmer_touching_a_wall_stays_found(lateral_mm):
+    """The lab's border clearing took the wall line and the swimmer touching it together; the
+    rows the wall fills from side to side are cut away, the swimmer stays."""
+    y_mm, z_mm = lateral_mm
+    position = np.array([9e-3, y_mm * 1e-3, z_mm * 1e-3])
+    frame, outline = snapshot(position, [1.0, 0.0, 0.0], 0.3, UNEVEN, 1)
+    found = estimate(Frame(0, 0.0, mjpg(frame.image)), SETTINGS)
+    assert found.found
+    error = np.subtract(found.position_mm, exact_position_mm(outline))
+    assert error == pytest.approx([0, 0, 0], abs=0.025)
+
+
 def test_out_of_view_is_not_found_never_a_wrong_position():
     frame, _ = snapshot(np.array([9e-3, 0.0, 0.0]), [1.0, 0.0, 0.0], 0.0, RenderStyle(), 0)
     blank = np.full_like(frame.image, 235)
