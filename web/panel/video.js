@@ -94,7 +94,7 @@ export function Video() {
         const frame = Number(new DataView(data).getBigUint64(0));
         const bitmap = await createImageBitmap(new Blob([new Uint8Array(data, 8)], { type: "image/jpeg" }));
         const c = canvas.current;
-        if (c) {
+        if (c && !document.hidden) { // a frame decoded after the tab was hidden is not drawn
           if (c.width !== bitmap.width || c.height !== bitmap.height) {
             c.width = bitmap.width;
             c.height = bitmap.height;
