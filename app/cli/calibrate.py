@@ -41,7 +41,12 @@ def register(commands: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     what = p.add_subparsers(dest="what", required=True, metavar="WHAT")
-    scale = what.add_parser("scale", help="mm per pixel and both regions, from the walls")
+    scale = what.add_parser(
+        "scale",
+        help="mm per pixel and both regions, from the walls",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     scale.add_argument("source", type=Path, help="an image or a video OpenCV can read")
     scale.add_argument("--out", type=writable_file, required=True, help="the TOML fragment")
     scale.add_argument("--config", type=Path, help="the rig's TOML (regions, channel)")
