@@ -46,7 +46,10 @@ class DataDisk:
         try:
             descriptor = os.open(self.reserve, os.O_WRONLY | os.O_CREAT, 0o600)
             try:
-                os.posix_fallocate(descriptor, 0, RESERVE_BYTES)
+                if hasattr(os, "posix_fallocate"):  # the blocks themselves, not a sparse file
+                    os.posix_fallocate(descriptor, 0, RESERVE_BYTES)
+                elif os.fstat(descriptor).st_size < RESERVE_BYTES:  # macOS: written out
+                    os.pwrite(descriptor, bytes(RESERVE_BYTES), 0)
             finally:
                 os.close(descriptor)
         except OSError as error:
