@@ -32,6 +32,7 @@ from typing import Annotated, Any, Literal, Protocol
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from app.calibration.hover import hover_fit
 from app.config import (
     AcousticConfig,
     BurstConfig,
@@ -85,6 +86,18 @@ class SetCoilsStep(Step):
     f_up_hz: RateHz | None = None
 
 
+class CalibrateHoverStep(Step):
+    """Hover at each rate for `settle_s`, then measure the axial velocity for `measure_s`; fit
+    v(f) and propose f_hover and f_down / f_up (∓ `speed_mm_s`). The presets in force are put
+    back: the proposal (in the step's detail) is for an operator to accept."""
+
+    action: Literal["calibrate_hover"]
+    rates_hz: list[RateHz] = Field(default_factory=list, max_length=20)  # []: hover ± 20 %
+    settle_s: DurationS = 1.0
+    measure_s: DurationS = 2.0
+    speed_mm_s: Annotated[float, Field(gt=0, le=10)] = 0.2
+
+
 class WaitStep(Step):
     action: Literal["wait"]
     duration_s: DurationS
@@ -95,7 +108,13 @@ class StopStep(Step):
 
 
 AnyStep = Annotated[
-    InitializeStep | HoverStep | AcousticStep | SetCoilsStep | WaitStep | StopStep,
+    InitializeStep
+    | HoverStep
+    | AcousticStep
+    | SetCoilsStep
+    | CalibrateHoverStep
+    | WaitStep
+    | StopStep,
     Field(discriminator="action"),
 ]
 
@@ -308,15 +327,18 @@ class CampaignRunner:
     def _run_step(self, index: int, step: Step) -> StepResult:
         action = step.model_dump()["action"]
         snapshots: list[Snapshot] = []
+        detail: dict[str, Any] = {}
         try:
-            outcome = self._execute(step, snapshots)
+            outcome = self._execute(step, snapshots, detail)
         except _RefusedError as refusal:
             return StepResult(index, action, "refused", detail={"reason": str(refusal)})
         except _AbortedError:
             outcome = "aborted"
-        return self._judge(index, action, outcome, snapshots)
+        result = self._judge(index, action, outcome, snapshots)
+        result.detail.update(detail)
+        return result
 
-    def _execute(self, step: Step, snapshots: list[Snapshot]) -> str:
+    def _execute(self, step: Step, snapshots: list[Snapshot], detail: dict[str, Any]) -> str:
         if self.control.aborted.is_set():
             raise _AbortedError
         if isinstance(step, InitializeStep):
@@ -345,9 +367,41 @@ class CampaignRunner:
             changes = step.model_dump(exclude={"action"}, exclude_none=True)
             self._command(Configure(drive=self.engine.config.drive.model_copy(update=changes)))
             return "done"
+        if isinstance(step, CalibrateHoverStep):
+            return self._calibrate_hover(step, snapshots, detail)
         if isinstance(step, WaitStep):
             return self._for(step.duration_s, snapshots)
         self._command(Stop())
+        return "done"
+
+    def _calibrate_hover(
+        self, step: CalibrateHoverStep, snapshots: list[Snapshot], detail: dict[str, Any]
+    ) -> str:
+        self._hovering()
+        drive = self.engine.config.drive
+        rates = step.rates_hz or [drive.f_hover_hz * k for k in (0.8, 0.9, 1.0, 1.1, 1.2)]
+        points: list[tuple[float, float]] = []
+        detail["points"] = points
+        try:
+            for rate in rates:
+                self._command(Configure(drive=drive.model_copy(update={"f_hover_hz": rate})))
+                measured: list[Snapshot] = []
+                for duration_s, kept in ((step.settle_s, []), (step.measure_s, measured)):
+                    outcome = self._for(duration_s, kept)
+                    snapshots += kept
+                    if outcome != "done":
+                        return outcome
+                velocity = _axial_velocity_mm_s(measured)
+                if velocity is not None:
+                    points.append((rate, velocity))
+        finally:
+            if self.engine.mode != Mode.FAULT:
+                self._command(Configure(drive=drive))
+        try:
+            detail["proposal"] = hover_fit(points, step.speed_mm_s)
+        except ValueError as error:
+            detail["reason"] = str(error)
+            return "failed"
         return "done"
 
     def _frame(self) -> Snapshot:
