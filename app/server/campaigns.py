@@ -37,6 +37,7 @@ from app.config import (
     AcousticConfig,
     BurstConfig,
     CarrierHz,
+    DriveConfig,
     FieldMt,
     GeneratorVpp,
     RateHz,
@@ -384,7 +385,11 @@ class CampaignRunner:
         detail["points"] = points
         try:
             for rate in rates:
-                self._command(Configure(drive=drive.model_copy(update={"f_hover_hz": rate})))
+                try:  # validated: a default rate (the preset + 20 %) may be beyond the range
+                    trial = DriveConfig.model_validate(drive.model_dump() | {"f_hover_hz": rate})
+                except ValidationError as error:
+                    raise _RefusedError(f"calibrate_hover at {rate:g} Hz: {error}") from error
+                self._command(Configure(drive=trial))
                 measured: list[Snapshot] = []
                 for duration_s, kept in ((step.settle_s, []), (step.measure_s, measured)):
                     outcome = self._for(duration_s, kept)
@@ -394,9 +399,11 @@ class CampaignRunner:
                 velocity = _axial_velocity_mm_s(measured)
                 if velocity is not None:
                     points.append((rate, velocity))
-        finally:
-            if self.engine.mode != Mode.FAULT:
+        finally:  # in any mode, FAULT included: a reset must find the presets as they were
+            try:
                 self._command(Configure(drive=drive))
+            except _RefusedError as error:
+                detail["presets_not_restored"] = str(error)
         try:
             detail["proposal"] = hover_fit(points, step.speed_mm_s)
         except ValueError as error:

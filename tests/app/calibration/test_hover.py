@@ -72,3 +72,23 @@ def test_the_rate_found_hovers_where_the_preset_drifts(viscosity_factor):
         assert proposal["f_down_hz"] < proposal["f_hover_hz"] < proposal["f_up_hz"]
         assert drift_mm(runner, proposal["f_hover_hz"]) <= 0.1
         assert drift_mm(runner, config.drive.f_hover_hz) > 0.1  # the preset, a fluid ago
+
+
+def test_rates_that_miss_the_hover_say_so_and_leave_the_presets():
+    with assemble(RigConfig()) as rig:
+        runner = CampaignRunner(Engine(rig))
+        missed = runner.run(
+            Campaign.model_validate(
+                {
+                    "steps": [
+                        {"action": "initialize", "target_mm": [9.0, 0.0, 0.0], "timeout_s": 30},
+                        {"action": "calibrate_hover", "rates_hz": [3.0, 3.5], "measure_s": 1},
+                    ]
+                }
+            )
+        )[-1]
+        assert missed.outcome == "failed"
+        assert "outside the rates measured" in missed.detail["reason"]
+        assert [rate for rate, _ in missed.detail["points"]] == [3.0, 3.5]
+        assert all(v > 0 for _, v in missed.detail["points"])  # rising at both
+        assert runner.engine.config.drive.f_hover_hz == 1.97
