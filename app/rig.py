@@ -10,7 +10,6 @@ the transducer's state before each frame.
 from __future__ import annotations
 
 import contextlib
-import functools
 import math
 import shutil
 import tempfile
@@ -285,10 +284,7 @@ def _coil_output(
             twin, _amplifiers(config), rate_hz=d.rate_hz, chunk_s=d.chunk_ms * MM,
             ramp_s=d.ramp_ms * MM, range_v=d.range_v,
         )  # fmt: skip
-    import nidaqmx  # not in every rig
-    from nidaqmx.system.watchdog import WatchdogTask
-
-    from drivers.nidaq import NidaqCoilOutput, grpc_session
+    from drivers.nidaq import NidaqCoilOutput, grpc_session  # nidaqmx: not in every rig
 
     settings: dict[str, Any] = {
         "enable_line": c.enable_line,
@@ -299,8 +295,7 @@ def _coil_output(
     if grpc_address:
         options, close_channel = grpc_session(grpc_address)
         opened.callback(close_channel)
-        settings["task_factory"] = functools.partial(nidaqmx.Task, grpc_options=options)
-        settings["watchdog_factory"] = functools.partial(WatchdogTask, grpc_options=options)
+        settings["grpc_options"] = options
     return NidaqCoilOutput(
         d.device,
         [a.daq_channel for a in c.axes],

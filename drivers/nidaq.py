@@ -186,13 +186,16 @@ class NidaqCoilOutput:
         chunk_s: float = 0.01,
         ramp_s: float = 0.05,
         range_v: float = 10.0,
-        task_factory: Callable[[], Any] = nidaqmx.Task,
+        grpc_options: nidaqmx.GrpcSessionOptions | None = None,
+        task_factory: Callable[[], Any] | None = None,
         writer_factory: Callable[..., Any] = AnalogMultiChannelWriter,
         after_write: Callable[[], None] = lambda: None,
         enable_line: str = "",
         watchdog_timeout_s: float = 0.5,
-        watchdog_factory: Callable[..., Any] = WatchdogTask,
+        watchdog_factory: Callable[..., Any] | None = None,
     ) -> None:
+        """Tasks through `grpc_options` (an NI gRPC Device Server), else the local driver;
+        the factories, when given, make them instead (tests)."""
         if len(channels) != 3:
             raise ValueError(f"the coil output needs three channels, got {list(channels)}")
         self.physical_channels = [f"{device}/{c}" for c in channels]
@@ -201,6 +204,10 @@ class NidaqCoilOutput:
         self.ramp_s = ramp_s
         self.ramp_samples = max(1, round(ramp_s * rate_hz))
         self.range_v = range_v
+        task_factory = task_factory or functools.partial(nidaqmx.Task, grpc_options=grpc_options)
+        watchdog_factory = watchdog_factory or functools.partial(
+            WatchdogTask, grpc_options=grpc_options
+        )
         self._task_factory = task_factory
         self._writer_factory = writer_factory
         self._after_write = after_write  # a heartbeat: each chunk reached the device

@@ -78,19 +78,19 @@ def _walls(image: NDArray[np.float64], rows: tuple[int, int]) -> tuple[Wall, Wal
     swimmer's dark body (and whatever else) only through some blocks."""
     width = image.shape[1]
     edges = np.linspace(0, width, BLOCKS + 1).astype(int)
-    blocks = [
-        (0.5 * (left + right - 1) - 0.5 * (width - 1), np.array(_dip_centres(
-            _profile_dips(np.median(image[:, left:right], axis=1)), rows, DIPS_PER_BLOCK)))
-        for left, right in itertools.pairwise(edges)
-    ]  # fmt: skip
+    blocks = []  # (the block's middle column from the image's middle, its dips' rows)
+    for left, right in itertools.pairwise(edges):
+        profile = np.median(image[:, left:right], axis=1)
+        dips = np.array(_dip_centres(_profile_dips(profile), rows, DIPS_PER_BLOCK))
+        blocks.append((0.5 * (left + right - 1) - 0.5 * (width - 1), dips))
 
     def support(row: float) -> int:
         return sum(bool(np.any(np.abs(dips - row) <= LOOSE_PX)) for _, dips in blocks)
 
-    candidates = sorted((float(r) for _, dips in blocks for r in dips), key=support, reverse=True)
-    first = candidates[0] if candidates else math.nan
-    others = [r for r in candidates if abs(r - first) > SEPARATE_PX]
-    chosen = [first, others[0]] if others else [first]
+    chosen: list[float] = []
+    for row in sorted((float(r) for _, dips in blocks for r in dips), key=support, reverse=True):
+        if len(chosen) < 2 and all(abs(row - c) > SEPARATE_PX for c in chosen):
+            chosen.append(row)  # the best supported rows, one per wall
     if len(chosen) < 2 or min(support(r) for r in chosen) < BLOCKS // 2:
         raise ValueError(
             f"did not find two walls along the whole width in rows {rows[0]}–{rows[1] - 1}: "

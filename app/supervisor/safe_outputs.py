@@ -8,6 +8,7 @@ the run's event log. Instruments simulated inside the server's process ended wit
 from __future__ import annotations
 
 import contextlib
+import functools
 
 from app.config import RigConfig
 from drivers.agilent33220a import Agilent33220A
@@ -59,12 +60,13 @@ def _coils_to_zero(config: RigConfig) -> str:
     channels = [f"{d.device}/{a.daq_channel}" for a in c.axes]
     enable = f"{d.device}/{c.enable_line}" if c.enable_line else ""
     options, close = grpc_session(c.grpc_address) if c.grpc_address else (None, _nothing)
+    fresh_task = functools.partial(nidaqmx.Task, grpc_options=options)
     try:
         try:
-            write_zero_volts(lambda: nidaqmx.Task(grpc_options=options), channels, d.range_v)
+            write_zero_volts(fresh_task, channels, d.range_v)
             done = f"coils: 0 V written on {', '.join(channels)}"
             if enable:  # low: the amplifiers disabled whatever their set-points
-                write_line(lambda: nidaqmx.Task(grpc_options=options), enable, False)
+                write_line(fresh_task, enable, False)
                 done += f", Enable {enable} low"
             return f"{done} ({where})"
         except nidaqmx.errors.Error as error:

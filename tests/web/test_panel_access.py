@@ -113,7 +113,7 @@ def test_a_read_only_server_says_so_and_why_and_refuses_to_queue(panels, tmp_pat
         form.locator("textarea").fill("steps = [ { action = 'hover', duration_s = 1 } ]")
         form.get_by_role("button", name="Submit").click()
         expect(page.get_by_test_id("notice").last).to_contain_text("make room and restart")
-        shoot(page, "13-read-only")
+        shoot(page, "14-read-only")
     finally:
         panels.close()
         stop_server(server)

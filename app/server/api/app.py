@@ -75,8 +75,8 @@ def create_app(service: Service, *, close_on_shutdown: bool = True) -> FastAPI:
         """422 naming each field, its value and the rule, even for a NaN (said as text)."""
         return JSONResponse({"detail": _json_safe(jsonable_encoder(error.errors()))}, 422)
 
-    @app.exception_handler(sqlite3.Error)
-    async def catalog_failed(request: Request, error: sqlite3.Error) -> JSONResponse:
+    @app.exception_handler(sqlite3.OperationalError)  # full, read-only: not a bug's error
+    async def catalog_failed(request: Request, error: sqlite3.OperationalError) -> JSONResponse:
         """The catalog cannot be written (a full disk, read-only): said, not a bare 500."""
         return JSONResponse({"detail": f"the run catalog cannot be written: {error}"}, 507)
 
