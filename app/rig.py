@@ -41,7 +41,7 @@ from simulators.twin.channel import Channel
 from simulators.twin.coils import CoilSet, HelmholtzPair
 from simulators.twin.geometry import Head, Helix, Swimmer
 from simulators.twin.materials import fluid, solid
-from simulators.twin.twin import Twin, TwinConfig
+from simulators.twin.twin import Twin, TwinConfig, swimmer_mobility
 
 MM = 1e-3
 
@@ -83,6 +83,12 @@ def twin_config(config: RigConfig) -> TwinConfig:
         ),
         time_step_s=config.time_step_ms * MM,
     )
+
+
+def rotational_mobility_rad_s_n_m(config: RigConfig) -> float:
+    """The configured swimmer's spin rate per torque about its own axis, in the configured
+    fluid (the twin's resistance matrix; the translations it allows included)."""
+    return float(swimmer_mobility(twin_config(config))[3, 3])
 
 
 def coil_limits(config: RigConfig) -> CoilLimits:

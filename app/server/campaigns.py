@@ -3,7 +3,9 @@ the engine.
 
 Steps: `initialize` (target_mm, threshold_mm, timeout_s), `hover` (duration_s), `acoustic`
 (duration_s, frequency_hz, amplitude_vpp, burst {cycles, rate_hz} or none), `set_coils` (any of
-field_mt, direction, f_down_hz, f_hover_hz, f_up_hz), `wait` (duration_s), `stop`. A sweep
+field_mt, direction, f_down_hz, f_hover_hz, f_up_hz), `calibrate_hover` and `check_coils` (the
+rig measuring its own hover rate and coil constants: `app.calibration`; their results are
+events in the run that recorded them), `wait` (duration_s), `stop`. A sweep
 names one step field and its values: the steps run once per value (`repeats` times each), with
 that field replaced in every step that has it. JSON or TOML, the same fields.
 
@@ -33,6 +35,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from app.calibration.hover import hover_fit
+from app.calibration.step_out import StepOutSearch, coil_check, step_out_rate_hz
 from app.config import (
     AcousticConfig,
     BurstConfig,
@@ -42,16 +45,28 @@ from app.config import (
     GeneratorVpp,
     RateHz,
 )
-from app.loop.commands import AcousticOff, AcousticOn, Command, Configure, Initialize, Start, Stop
+from app.loop.commands import (
+    AcousticOff,
+    AcousticOn,
+    Command,
+    Configure,
+    Initialize,
+    Note,
+    Start,
+    Stop,
+)
 from app.loop.control import FixedTarget
 from app.loop.engine import Engine
 from app.loop.modes import Mode, TransitionRefusedError
 from app.loop.telemetry import Message, Snapshot
+from app.rig import rotational_mobility_rad_s_n_m
 from drivers.base import InstrumentError
 
 MAX_PLANNED_STEPS = 10_000  # steps × repeats × sweep values
 DurationS = Annotated[float, Field(ge=0, le=86_400)]  # a step lasts a day at most
 TimeoutS = Annotated[float, Field(gt=0, le=3_600)]
+MT = 1e-3  # tesla per millitesla
+EXPECTED_STEP_OUT_HZ = 8.0  # check_coils' default field puts step-out here
 
 
 class Step(BaseModel):
@@ -99,6 +114,23 @@ class CalibrateHoverStep(Step):
     speed_mm_s: Annotated[float, Field(gt=0, le=10)] = 0.2
 
 
+class CheckCoilsStep(Step):
+    """Propel the swimmer at rising rates (pusher, then puller, at each) until it steps out of
+    the field; m·B from the step-out rate, against the configured moment and coil constants
+    (`app.calibration.step_out`). The swimmer is brought back to where it started whenever it
+    has drifted `recentre_mm` from it; the presets in force are put back."""
+
+    action: Literal["check_coils"]
+    # None: the field at which the configured constants put step-out at 8 Hz, a rate at which
+    # the swimmer stays in view long enough to be measured (never above the presets' field)
+    field_mt: FieldMt | None = None
+    rates_hz: list[RateHz] = Field(default_factory=list, max_length=20)  # []: 0.4–1.6 × predicted
+    settle_s: DurationS = 0.3
+    measure_s: DurationS = 0.7
+    resolution_hz: Annotated[float, Field(gt=0, le=50)] = 0.25
+    recentre_mm: Annotated[float, Field(gt=0, le=100)] = 2.5
+
+
 class WaitStep(Step):
     action: Literal["wait"]
     duration_s: DurationS
@@ -108,12 +140,15 @@ class StopStep(Step):
     action: Literal["stop"]
 
 
+CALIBRATIONS = (CalibrateHoverStep, CheckCoilsStep)  # their results are recorded as events
+
 AnyStep = Annotated[
     InitializeStep
     | HoverStep
     | AcousticStep
     | SetCoilsStep
     | CalibrateHoverStep
+    | CheckCoilsStep
     | WaitStep
     | StopStep,
     Field(discriminator="action"),
@@ -337,6 +372,11 @@ class CampaignRunner:
             outcome = "aborted"
         result = self._judge(index, action, outcome, snapshots)
         result.detail.update(detail)
+        if isinstance(step, CALIBRATIONS):  # into the run's events, beside its video and table
+            with contextlib.suppress(_RefusedError):
+                self._command(
+                    Note("calibration", (("action", action), ("outcome", outcome), *detail.items()))
+                )
         return result
 
     def _execute(self, step: Step, snapshots: list[Snapshot], detail: dict[str, Any]) -> str:
@@ -370,6 +410,8 @@ class CampaignRunner:
             return "done"
         if isinstance(step, CalibrateHoverStep):
             return self._calibrate_hover(step, snapshots, detail)
+        if isinstance(step, CheckCoilsStep):
+            return self._check_coils(step, snapshots, detail)
         if isinstance(step, WaitStep):
             return self._for(step.duration_s, snapshots)
         self._command(Stop())
@@ -385,31 +427,107 @@ class CampaignRunner:
         detail["points"] = points
         try:
             for rate in rates:
-                try:  # validated: a default rate (the preset + 20 %) may be beyond the range
-                    trial = DriveConfig.model_validate(drive.model_dump() | {"f_hover_hz": rate})
-                except ValidationError as error:
-                    raise _RefusedError(f"calibrate_hover at {rate:g} Hz: {error}") from error
-                self._command(Configure(drive=trial))
-                measured: list[Snapshot] = []
-                for duration_s, kept in ((step.settle_s, []), (step.measure_s, measured)):
-                    outcome = self._for(duration_s, kept)
-                    snapshots += kept
-                    if outcome != "done":
-                        return outcome
-                velocity = _axial_velocity_mm_s(measured)
+                outcome, velocity = self._velocity(step, drive, {"f_hover_hz": rate}, snapshots)
+                if outcome != "done":
+                    return outcome
                 if velocity is not None:
                     points.append((rate, velocity))
-        finally:  # in any mode, FAULT included: a reset must find the presets as they were
-            try:
-                self._command(Configure(drive=drive))
-            except _RefusedError as error:
-                detail["presets_not_restored"] = str(error)
+        finally:
+            self._restore(drive, detail)
         try:
             detail["proposal"] = hover_fit(points, step.speed_mm_s)
         except ValueError as error:
             detail["reason"] = str(error)
             return "failed"
         return "done"
+
+    def _check_coils(
+        self, step: CheckCoilsStep, snapshots: list[Snapshot], detail: dict[str, Any]
+    ) -> str:
+        self._hovering()
+        config = self.engine.config
+        drive = config.drive
+        mobility = rotational_mobility_rad_s_n_m(config)
+        moment = config.swimmer.moment_am2
+        field_mt = step.field_mt or min(
+            drive.field_mt, EXPECTED_STEP_OUT_HZ * 2 * math.pi / (moment * mobility) / MT
+        )
+        predicted_hz = step_out_rate_hz(moment * field_mt * MT, mobility)
+        rates = step.rates_hz or [predicted_hz * k for k in (0.4, 0.7, 0.9, 1.1, 1.3, 1.6)]
+        search = StepOutSearch(rates, step.resolution_hz)
+        home = self._position_mm()
+        detail.update(field_mt=field_mt, points=search.points)
+        try:
+            while (rate := search.next_rate()) is not None:
+                velocities = []
+                for direction in ("pusher", "puller"):
+                    changes = {"field_mt": field_mt, "f_hover_hz": rate, "direction": direction}
+                    outcome, velocity = self._velocity(step, drive, changes, snapshots)
+                    if outcome != "done":
+                        return outcome
+                    velocities.append(velocity)
+                pushed, pulled = velocities
+                if pushed is None or pulled is None:
+                    detail["reason"] = f"the swimmer was not seen at {rate:g} Hz"
+                    return "failed"
+                search.record(rate, 0.5 * (pushed - pulled))
+                here = self._position_mm()
+                if (
+                    home is not None
+                    and here is not None
+                    and abs(here[0] - home[0]) > step.recentre_mm
+                ):
+                    outcome = self._recentre(drive, home, snapshots)
+                    if outcome != "reached":
+                        return outcome
+            detail["check"] = coil_check(search.step_out_hz(), mobility, moment, field_mt * MT)
+        except ValueError as error:
+            detail["reason"] = str(error)
+            return "failed"
+        finally:
+            self._restore(drive, detail)
+        return "done"
+
+    def _velocity(
+        self,
+        step: CalibrateHoverStep | CheckCoilsStep,
+        drive: DriveConfig,
+        changes: dict[str, Any],
+        snapshots: list[Snapshot],
+    ) -> tuple[str, float | None]:
+        """The presets with `changes` for the step's settle_s, then the axial velocity over its
+        measure_s (None when unseen); and how the frames went ("done", or what ended them)."""
+        try:  # validated: a default rate (a preset + 20 %, say) may be beyond the range
+            trial = DriveConfig.model_validate(drive.model_dump() | changes)
+        except ValidationError as error:
+            rate = changes["f_hover_hz"]
+            raise _RefusedError(f"{step.action} at {rate:g} Hz: {error}") from error
+        self._command(Configure(drive=trial))
+        measured: list[Snapshot] = []
+        for duration_s, kept in ((step.settle_s, []), (step.measure_s, measured)):
+            outcome = self._for(duration_s, kept)
+            snapshots += kept
+            if outcome != "done":
+                return outcome, None
+        return "done", _axial_velocity_mm_s(measured)
+
+    def _position_mm(self) -> tuple[float, float, float] | None:
+        last = self.engine.last
+        return None if last is None or last.estimate is None else last.estimate.position_mm
+
+    def _recentre(
+        self, drive: DriveConfig, home: tuple[float, float, float], snapshots: list[Snapshot]
+    ) -> str:
+        """Back to `home` with the presets' drive, by the closed loop; then hovering again."""
+        self._command(Configure(drive=drive))
+        return self._execute(InitializeStep(action="initialize", target_mm=home), snapshots, {})
+
+    def _restore(self, drive: DriveConfig, detail: dict[str, Any]) -> None:
+        """The presets as they were, in any mode (FAULT included: a reset must find them)."""
+        try:
+            self._command(Configure(drive=drive))
+        except _RefusedError as error:
+            detail["presets_not_restored"] = str(error)
 
     def _frame(self) -> Snapshot:
         if self.control.aborted.is_set():

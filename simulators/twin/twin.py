@@ -60,6 +60,20 @@ class TwinConfig:
             raise ValueError(f"temperature must be ≥ 0 K, got {self.temperature_k!r}")
 
 
+def swimmer_mobility(config: TwinConfig) -> FloatArray:
+    """The 6 × 6 mobility (velocities per force and torque, about the centre of mass, body
+    frame) of the configured swimmer in the configured fluid; symmetrised, as it must be."""
+    inverse = np.linalg.inv(
+        swimmer_resistance(
+            config.swimmer,
+            config.fluid.viscosity_pa_s,
+            config.drag_model,
+            config.quadrature_nodes_per_turn,
+        )
+    )
+    return np.asarray(0.5 * (inverse + inverse.T), dtype=np.float64)
+
+
 @dataclass(frozen=True)
 class TwinState:
     time_s: float
@@ -136,14 +150,8 @@ class Twin:
         self.config = config
         self._rng = np.random.default_rng(seed)
         swimmer = config.swimmer
-        fluid = config.fluid
         self._com_body = swimmer.centre_of_mass_m
-        inverse = np.linalg.inv(
-            swimmer_resistance(
-                swimmer, fluid.viscosity_pa_s, config.drag_model, config.quadrature_nodes_per_turn
-            )
-        )
-        self.mobility: FloatArray = np.asarray(0.5 * (inverse + inverse.T), dtype=np.float64)
+        self.mobility: FloatArray = swimmer_mobility(config)
         self._acoustic_chains = [
             helix_chain(swimmer.helix, swimmer.tail_material, config.tail_spheres)
         ]
