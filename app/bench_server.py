@@ -23,7 +23,7 @@ from websockets.asyncio.client import connect
 
 from app.config import RigConfig
 from app.server.api.app import create_app
-from app.server.campaigns import Campaign
+from app.server.campaigns.spec import Campaign
 from app.server.client import Client
 from app.server.service import Service
 

@@ -19,7 +19,8 @@ from app.config import RigConfig, load_config
 from app.loop.clock import WallClock
 from app.loop.engine import Engine
 from app.rig import assemble
-from app.server.campaigns import CampaignRunner, load_campaign
+from app.server.campaigns.runner import CampaignRunner
+from app.server.campaigns.spec import load_campaign
 from app.server.client import Client
 
 

@@ -19,7 +19,7 @@ from typing import Any
 
 import httpx
 
-from app.server.campaigns import Campaign
+from app.server.campaigns.spec import Campaign
 
 FINISHED = ("completed", "failed", "aborted", "interrupted")
 

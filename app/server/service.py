@@ -30,7 +30,9 @@ from app.loop.engine import Engine
 from app.loop.telemetry import Event, Message, Snapshot
 from app.loop.vision import conventions
 from app.rig import Rig, assemble, vision_settings
-from app.server.campaigns import Campaign, CampaignControl, CampaignRunner, ThreadedEngine
+from app.server.campaigns.links import ThreadedEngine
+from app.server.campaigns.runner import CampaignControl, CampaignRunner
+from app.server.campaigns.spec import Campaign
 from app.server.catalog import Catalog
 from app.server.disk import DataDisk
 from app.server.recording import Recorder

@@ -48,7 +48,7 @@ from app.server.api.schemas import (
     ViewReply,
     estimate_json,
 )
-from app.server.campaigns import Campaign, parse_campaign
+from app.server.campaigns.spec import Campaign, parse_campaign
 from app.server.service import Service
 from drivers.base import InstrumentError
 

@@ -8,7 +8,8 @@ from app.calibration.hover import hover_fit
 from app.config import FluidConfig, RigConfig
 from app.loop.engine import Engine
 from app.rig import assemble
-from app.server.campaigns import Campaign, CampaignRunner
+from app.server.campaigns.runner import CampaignRunner
+from app.server.campaigns.spec import Campaign
 
 GLYCEROL_PA_S = 1.0  # the twin's, at its reference temperature
 

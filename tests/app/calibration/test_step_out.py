@@ -16,7 +16,8 @@ from app.config import RigConfig
 from app.loop.engine import Engine
 from app.loop.telemetry import Event
 from app.rig import assemble, rotational_mobility_rad_s_n_m
-from app.server.campaigns import Campaign, CampaignRunner
+from app.server.campaigns.runner import CampaignRunner
+from app.server.campaigns.spec import Campaign
 
 
 def dipole_propulsion_mm_s(rate_hz: float, step_out_hz: float, advance_mm: float = 0.4) -> float:

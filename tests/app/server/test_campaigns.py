@@ -8,7 +8,8 @@ from app.config import RigConfig
 from app.loop.engine import Engine
 from app.loop.modes import Mode
 from app.rig import assemble
-from app.server.campaigns import Campaign, CampaignRunner, load_campaign
+from app.server.campaigns.runner import CampaignRunner
+from app.server.campaigns.spec import Campaign, load_campaign
 from tests.console import helixlab
 
 HOVER_THEN_PUSH = [

@@ -12,7 +12,7 @@ from app.bench_server import rss_growth_after_campaigns, serving
 from app.config import RigConfig, load_config
 from app.loop.engine import Engine
 from app.rig import assemble
-from app.server.campaigns import ThreadedEngine
+from app.server.campaigns.links import ThreadedEngine
 from tests.app.server.test_api import OPERATOR, TOKENS, client_for, locked
 from tests.polling import wait_for
 

@@ -1,49 +1,29 @@
-"""Campaigns: a validated list of experiment steps, with optional sweeps and repeats, run on
-the engine.
+"""Running a campaign on the engine, through a link (`app.server.campaigns.links`).
 
-Steps: `initialize` (target_mm, threshold_mm, timeout_s), `hover` (duration_s), `acoustic`
-(duration_s, frequency_hz, amplitude_vpp, burst {cycles, rate_hz} or none), `set_coils` (any of
-field_mt, direction, f_down_hz, f_hover_hz, f_up_hz), `calibrate_hover` and `check_coils` (the
-rig measuring its own hover rate and coil constants: `app.calibration`; their results are
-events in the run that recorded them), `wait` (duration_s), `stop`. A sweep
-names one step field and its values: the steps run once per value (`repeats` times each), with
-that field replaced in every step that has it. JSON or TOML, the same fields.
-
-The runner follows the engine through a link: `SteppedEngine` steps it from the runner's
-thread (the CLI; virtual time, deterministic), `ThreadedEngine` follows an engine running in
-its own thread (the server). Pause holds at the next step boundary; abort ends the step at the
-next frame. Each step is judged: `reached`, `done`, `timeout`, `refused` (a limit or a
-transition, with the reason), `fault`, `aborted`; after anything but `reached`/`done` the rest
-is `skipped`. The rig is stopped at the end whatever happened.
+Pause holds at the next step boundary; abort ends the step at the next frame. Each step is
+judged: `reached`, `done`, `timeout`, `refused` (a limit or a transition, with the reason),
+`fault`, `aborted`, `failed` (a calibration that could not say, with the reason); after anything
+but `reached`/`done` the rest is `skipped`. The rig is stopped at the end whatever happened. A
+calibration's result is also an event of the engine's, and so of the run that records it.
 """
 
 from __future__ import annotations
 
 import contextlib
-import json
 import math
-import queue
 import threading
-import tomllib
 from collections.abc import Callable
-from concurrent.futures import Future
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Annotated, Any, Literal, Protocol
+from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import ValidationError
 
 from app.calibration.hover import hover_fit
 from app.calibration.step_out import StepOutSearch, coil_check, step_out_rate_hz
 from app.config import (
     AcousticConfig,
-    BurstConfig,
-    CarrierHz,
     DriveConfig,
-    FieldMt,
-    GeneratorVpp,
-    RateHz,
 )
 from app.loop.commands import (
     AcousticOff,
@@ -58,188 +38,25 @@ from app.loop.commands import (
 from app.loop.control import FixedTarget
 from app.loop.engine import Engine
 from app.loop.modes import Mode, TransitionRefusedError
-from app.loop.telemetry import Message, Snapshot
+from app.loop.telemetry import Snapshot
 from app.rig import rotational_mobility_rad_s_n_m
+from app.server.campaigns.links import EngineLink, SteppedEngine
+from app.server.campaigns.spec import (
+    CALIBRATIONS,
+    AcousticStep,
+    CalibrateHoverStep,
+    Campaign,
+    CheckCoilsStep,
+    HoverStep,
+    InitializeStep,
+    SetCoilsStep,
+    Step,
+    WaitStep,
+)
 from drivers.base import InstrumentError
 
-MAX_PLANNED_STEPS = 10_000  # steps × repeats × sweep values
-DurationS = Annotated[float, Field(ge=0, le=86_400)]  # a step lasts a day at most
-TimeoutS = Annotated[float, Field(gt=0, le=3_600)]
 MT = 1e-3  # tesla per millitesla
 EXPECTED_STEP_OUT_HZ = 8.0  # check_coils' default field puts step-out here
-
-
-class Step(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-
-class InitializeStep(Step):
-    action: Literal["initialize"]
-    target_mm: tuple[float, float, float]
-    threshold_mm: Annotated[float, Field(gt=0, le=10)] = 0.1
-    timeout_s: TimeoutS = 60.0
-
-
-class HoverStep(Step):
-    action: Literal["hover"]
-    duration_s: DurationS
-
-
-class AcousticStep(Step):
-    action: Literal["acoustic"]
-    duration_s: DurationS
-    frequency_hz: CarrierHz
-    amplitude_vpp: GeneratorVpp
-    burst: BurstConfig | None = None
-
-
-class SetCoilsStep(Step):
-    action: Literal["set_coils"]
-    field_mt: FieldMt | None = None
-    direction: Literal["pusher", "puller"] | None = None
-    f_down_hz: RateHz | None = None
-    f_hover_hz: RateHz | None = None
-    f_up_hz: RateHz | None = None
-
-
-class CalibrateHoverStep(Step):
-    """Hover at each rate for `settle_s`, then measure the axial velocity for `measure_s`; fit
-    v(f) and propose f_hover and f_down / f_up (∓ `speed_mm_s`). The presets in force are put
-    back: the proposal (in the step's detail) is for an operator to accept."""
-
-    action: Literal["calibrate_hover"]
-    rates_hz: list[RateHz] = Field(default_factory=list, max_length=20)  # []: hover ± 20 %
-    settle_s: DurationS = 1.0
-    measure_s: DurationS = 2.0
-    speed_mm_s: Annotated[float, Field(gt=0, le=10)] = 0.2
-
-
-class CheckCoilsStep(Step):
-    """Propel the swimmer at rising rates (pusher, then puller, at each) until it steps out of
-    the field; m·B from the step-out rate, against the configured moment and coil constants
-    (`app.calibration.step_out`). The swimmer is brought back to where it started whenever it
-    has drifted `recentre_mm` from it; the presets in force are put back."""
-
-    action: Literal["check_coils"]
-    # None: the field at which the configured constants put step-out at 8 Hz, a rate at which
-    # the swimmer stays in view long enough to be measured (never above the presets' field)
-    field_mt: FieldMt | None = None
-    rates_hz: list[RateHz] = Field(default_factory=list, max_length=20)  # []: 0.4–1.6 × predicted
-    settle_s: DurationS = 0.3
-    measure_s: DurationS = 0.7
-    resolution_hz: Annotated[float, Field(gt=0, le=50)] = 0.25
-    recentre_mm: Annotated[float, Field(gt=0, le=100)] = 2.5
-
-
-class WaitStep(Step):
-    action: Literal["wait"]
-    duration_s: DurationS
-
-
-class StopStep(Step):
-    action: Literal["stop"]
-
-
-CALIBRATIONS = (CalibrateHoverStep, CheckCoilsStep)  # their results are recorded as events
-
-AnyStep = Annotated[
-    InitializeStep
-    | HoverStep
-    | AcousticStep
-    | SetCoilsStep
-    | CalibrateHoverStep
-    | CheckCoilsStep
-    | WaitStep
-    | StopStep,
-    Field(discriminator="action"),
-]
-
-
-class Sweep(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-    parameter: str
-    values: list[Any] = Field(min_length=1, max_length=1_000)
-
-
-class Campaign(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-    name: str = "campaign"
-    steps: list[AnyStep] = Field(min_length=1, max_length=MAX_PLANNED_STEPS)
-    repeats: Annotated[int, Field(ge=1, le=1_000)] = 1
-    sweep: Sweep | None = None
-
-    @model_validator(mode="after")
-    def _sweep_names_a_step_field(self) -> Campaign:
-        values = 1 if self.sweep is None else len(self.sweep.values)
-        planned = len(self.steps) * self.repeats * values
-        if planned > MAX_PLANNED_STEPS:
-            raise ValueError(
-                f"{len(self.steps)} steps × {self.repeats} repeats × {values} sweep values = "
-                f"{planned} steps to run; at most {MAX_PLANNED_STEPS}"
-            )
-        if self.sweep is not None:
-            name = self.sweep.parameter
-            if not any(name in type(step).model_fields and name != "action" for step in self.steps):
-                raise ValueError(f"sweep parameter {name!r} is not a field of any step")
-            self.expanded()  # every value must make valid steps
-        return self
-
-    def expanded(self) -> list[Planned]:
-        """The steps in the order they run, each with its sweep value and repeat number."""
-        values: list[Any] = [None] if self.sweep is None else self.sweep.values
-        planned = []
-        for value in values:
-            for repeat in range(self.repeats):
-                for step in self.steps:
-                    planned.append(Planned(self._with(step, value), value, repeat))
-        return planned
-
-    def _with(self, step: Step, value: Any) -> Step:
-        if self.sweep is None or self.sweep.parameter not in type(step).model_fields:
-            return step
-        data = step.model_dump() | {self.sweep.parameter: value}
-        return type(step).model_validate(data)
-
-
-@dataclass(frozen=True)
-class Planned:
-    step: Step
-    sweep_value: Any
-    repeat: int
-
-
-def load_campaign(path: Path) -> Campaign:
-    """A campaign from a .json or .toml file; a clear error naming the problem otherwise."""
-    try:
-        text = path.read_text()
-    except OSError as error:
-        raise ValueError(f"cannot read the campaign {path}: {error.strerror}") from None
-    return parse_campaign(text, "toml" if path.suffix.lower() == ".toml" else "json", str(path))
-
-
-def parse_campaign(
-    text: str, kind: Literal["toml", "json"], source: str = "the campaign"
-) -> Campaign:
-    """A campaign from a file's text; a ValueError naming `source` and every problem otherwise."""
-    try:
-        data = tomllib.loads(text) if kind == "toml" else json.loads(text)
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as error:
-        raise ValueError(f"{source} is not valid {kind.upper()}: {error}") from None
-    except RecursionError:
-        raise ValueError(f"{source} nests too deeply to be a campaign") from None
-    try:
-        return Campaign.model_validate(data)
-    except RecursionError:
-        raise ValueError(f"{source} nests too deeply to be a campaign") from None
-    except ValidationError as error:
-        problems = "; ".join(
-            f"{'.'.join(str(p) for p in e['loc']) or 'campaign'}: {e['msg']}"
-            for e in error.errors()
-        )
-        raise ValueError(f"{source}: {problems}") from None
-
-
-# --- running ---------------------------------------------------------------------------------
 
 
 @dataclass
@@ -262,56 +79,6 @@ class _RefusedError(Exception):
 
 class _AbortedError(Exception):
     pass
-
-
-class EngineLink(Protocol):
-    """How a campaign reaches the engine: one frame at a time, commands applied at frames."""
-
-    engine: Engine
-
-    def frame(self) -> Snapshot: ...
-
-    def command(self, command: Command) -> Mode: ...
-
-
-class SteppedEngine:
-    """The caller's thread steps the engine (virtual time, deterministic)."""
-
-    def __init__(self, engine: Engine) -> None:
-        self.engine = engine
-
-    def frame(self) -> Snapshot:
-        return self.engine.step()
-
-    def command(self, command: Command) -> Mode:
-        done: Future[Any] = self.engine.submit(command)
-        self.engine.step()
-        return Mode(done.result(timeout=0))
-
-
-class ThreadedEngine:
-    """The engine runs in its own thread (the server); this follows its snapshots."""
-
-    def __init__(self, engine: Engine, timeout_s: float = 30.0) -> None:
-        self.engine = engine
-        self.timeout_s = timeout_s
-        self._snapshots: queue.SimpleQueue[Snapshot] = queue.SimpleQueue()
-        engine.subscribe(self._receive)
-
-    def _receive(self, message: Message) -> None:
-        if isinstance(message, Snapshot):
-            self._snapshots.put(message)
-
-    def frame(self) -> Snapshot:
-        return self._snapshots.get(timeout=self.timeout_s)
-
-    def command(self, command: Command) -> Mode:
-        while not self._snapshots.empty():  # what came before the command is not this step's
-            self._snapshots.get_nowait()
-        return Mode(self.engine.submit(command).result(timeout=self.timeout_s))
-
-    def close(self) -> None:
-        self.engine.unsubscribe(self._receive)
 
 
 @dataclass
