@@ -218,6 +218,37 @@ def test_a_campaign_from_the_panel_runs_pauses_resumes_and_aborts(panels, rig, a
     expect(mode(page)).to_have_text("IDLE")
 
 
+def test_the_operator_calibrates_the_hover_rate_and_accepts_it_into_the_presets(panels, rig, api):
+    presets = api.get("/settings/coils").json()
+    script = take_lock(api)  # a script brings the swimmer into view, then leaves the rig
+    api.post(
+        "/initialize", json={"target_mm": [9.0, 0.0, 0.0], "timeout_s": REACH_S}, headers=script
+    )
+    wait_for(lambda: api.get("/state").json()["mode"] == "START", timeout_s=REACH_S)
+    api.request("DELETE", "/lock", headers=script)
+    page = panels.open(rig)
+    page.get_by_role("link", name="Settings").click()
+    section = page.get_by_test_id("calibrate-hover")
+    expect(section.get_by_role("button", name="Calibrate hover")).to_be_disabled()
+    button(page, "Take lock").click()
+    section.locator('input[name="settle_s"]').fill("0.3")
+    section.locator('input[name="measure_s"]').fill("0.6")
+    section.get_by_role("button", name="Calibrate hover").click()
+    expect(page.get_by_test_id("calibrate-hover-progress")).to_contain_text("running")
+    proposal = page.get_by_test_id("calibrate-hover-proposal")
+    expect(proposal).to_be_visible(timeout=REACH_S * 1000)
+    proposed = float(page.get_by_test_id("proposed-f_hover_hz").inner_text())
+    assert api.get("/settings/coils").json()["f_hover_hz"] == presets["f_hover_hz"]  # not yet
+    shoot(page, "15-calibrate-hover")
+    proposal.get_by_role("button", name="Accept into the coil presets").click()
+    expect(page.get_by_test_id("notice").last).to_contain_text("coil presets set")
+    accepted = api.get("/settings/coils").json()["f_hover_hz"]
+    assert accepted == pytest.approx(proposed, rel=1e-3)
+    assert abs(accepted - presets["f_hover_hz"]) < 0.3  # the twin's fluid is the preset's
+    expect(page.locator('input[name="f_hover_hz"]')).to_have_value(str(accepted))
+    api.put("/settings/coils", json=presets, headers=take_lock(api))  # for the tests after
+
+
 def test_video_pauses_while_the_tab_is_hidden_and_plots_keep_a_bounded_window(panels, rig, api):
     page = panels.open(rig)
     page.wait_for_function("window.helixlabPanel.stats.videoFrames > 5")

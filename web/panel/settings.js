@@ -5,6 +5,7 @@
 import { useEffect, useRef, useState } from "preact/hooks";
 
 import { ApiError, call } from "./api.js";
+import { HoverCalibration } from "./calibrate.js";
 import { labelOf, num } from "./format.js";
 import { html } from "./html.js";
 import { useControl } from "./live.js";
@@ -208,5 +209,6 @@ export function SettingsPage() {
     ${!can && html`<p class="readonly">${control.campaign ? "a campaign is running" : control.why}</p>`}
     ${SECTIONS.map(([name, title, schemaName]) => html`<${SettingsForm} key=${name} name=${name} title=${title}
       schemaName=${schemaName} all=${all} can=${can} />`)}
+    <${HoverCalibration} can=${can} />
   </div>`;
 }

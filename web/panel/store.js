@@ -15,6 +15,7 @@ export const store = {
     notices: [], // refusals and failures, each until dismissed
     events: [], // the live event log, newest last
     target: null, // the INITIALIZE target being edited, [x, y, z] mm
+    calibration: null, // the id of the hover calibration's campaign, until accepted or discarded
   },
   set(patch) {
     Object.assign(this.state, patch);

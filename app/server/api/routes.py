@@ -1,4 +1,4 @@
-"""REST under /api/v1: state, settings, transitions, the lock, runs and campaigns."""
+"""REST under /api/v1: state, settings, transitions, the lock, runs, campaigns, calibrations."""
 
 from __future__ import annotations
 
@@ -31,6 +31,7 @@ from app.loop.modes import TransitionRefusedError, allowed
 from app.server.api.access import LOCK_COOKIE, Caller, lock_key, role, service_of
 from app.server.api.schemas import (
     AcousticPreview,
+    CalibrateHoverRequest,
     CallerReply,
     CampaignReply,
     CampaignSubmitted,
@@ -48,7 +49,7 @@ from app.server.api.schemas import (
     ViewReply,
     estimate_json,
 )
-from app.server.campaigns.spec import Campaign, parse_campaign
+from app.server.campaigns.spec import CalibrateHoverStep, Campaign, InitializeStep, parse_campaign
 from app.server.service import Service
 from drivers.base import InstrumentError
 
@@ -468,3 +469,29 @@ async def campaign_action(
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no campaign {campaign_id}") from None
     record = service.catalog.campaign(campaign_id) or {}
     return CampaignSubmitted(id=campaign_id, status=str(record.get("status")))
+
+
+# --- calibrations ----------------------------------------------------------------------------
+
+
+@router.post("/calibrate/hover", status_code=status.HTTP_201_CREATED, responses={409: {}, 507: {}})
+async def calibrate_hover(
+    body: CalibrateHoverRequest, service: ServiceDep, _: Controller
+) -> CampaignSubmitted:
+    """Queue the hover calibration: a campaign that brings the swimmer to `target_mm` (default:
+    where it is seen now), which opens a recorded run, then measures its axial velocity at
+    several rates and fits v(f). Its result (`GET /campaigns/{id}`) proposes f_hover_hz,
+    f_down_hz and f_up_hz; the presets stay as they are until `PUT /settings/coils` accepts
+    them. The rig is stopped at the end, as after any campaign."""
+    target = body.target_mm
+    if target is None:
+        last = service.engine.last
+        target = None if last is None or last.estimate is None else last.estimate.position_mm
+    if target is None:
+        raise HTTPException(
+            status.HTTP_409_CONFLICT,
+            "the swimmer is not in view: bring it into view or give target_mm",
+        )
+    hold = InitializeStep(action="initialize", target_mm=target)
+    measure = CalibrateHoverStep.model_validate(body.model_dump(exclude={"target_mm"}))
+    return _queue(service, Campaign(name="calibrate hover", steps=[hold, measure]))

@@ -9,6 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from app.limits import LimitViolationError
 from app.loop.modes import allowed
 from app.loop.telemetry import Event, Snapshot
+from app.server.campaigns.spec import CalibrateHoverStep
 
 
 class ModeReply(BaseModel):
@@ -20,6 +21,14 @@ class InitializeRequest(BaseModel):
     target_mm: tuple[float, float, float]  # also checked against the channel and the view
     threshold_mm: float = Field(0.1, gt=0, le=10)
     timeout_s: float = Field(60.0, gt=0, le=3_600)
+
+
+class CalibrateHoverRequest(CalibrateHoverStep):
+    """The `calibrate_hover` step's fields, and where to hold the swimmer while it runs."""
+
+    action: Literal["calibrate_hover"] = "calibrate_hover"
+    # None: where the swimmer is seen now; also checked against the channel and the view
+    target_mm: tuple[float, float, float] | None = None
 
 
 class LockRequest(BaseModel):

@@ -1,5 +1,6 @@
 """The API end to end: the app around a running service on the simulated rig in virtual time."""
 
+import json
 import re
 import struct
 import time
@@ -19,6 +20,9 @@ from tests.polling import wait_for
 OBSERVER = "observer-token-0123456789"
 OPERATOR = "operator-token-0123456789"
 TOKENS = [{"token": OBSERVER, "role": "observer"}, {"token": OPERATOR, "role": "operator"}]
+
+
+ACTIVE = ("queued", "running", "paused")  # a campaign not finished
 
 
 def client_for(tmp_path, **config) -> TestClient:
@@ -166,6 +170,33 @@ def test_a_campaign_over_http_runs_to_completion(client):
     assert client.get(f"/api/v1/runs/{done['runs'][0]}").json()["campaign_id"] == campaign_id
     bad = client.post("/api/v1/campaigns", json={"steps": [{"action": "fly"}]})
     assert bad.status_code == 422
+
+
+def test_the_hover_calibration_over_http_proposes_records_and_waits_for_acceptance(client):
+    request = {"rates_hz": [1.6, 2.0, 2.4], "settle_s": 0.3, "measure_s": 0.6}
+    assert client.post("/api/v1/calibrate/hover", json=request).status_code == 423
+    control = locked(client)
+    bad = client.post("/api/v1/calibrate/hover", json={"rates_hz": [-1.0]})
+    assert bad.status_code == 422
+    submitted = client.post("/api/v1/calibrate/hover", json=request)  # where it is seen now
+    assert submitted.status_code == 201, submitted.text
+    url = f"/api/v1/campaigns/{submitted.json()['id']}"
+    done = wait_for(lambda: (c := client.get(url).json())["status"] not in ACTIVE and c)
+    assert done["status"] == "completed", done
+    hold, measured = done["results"]
+    assert (hold["outcome"], measured["outcome"]) == ("reached", "done")
+    proposal = measured["detail"]["proposal"]
+    assert 1.6 <= proposal["f_hover_hz"] <= 2.4
+    assert client.get("/api/v1/settings/coils").json()["f_hover_hz"] == 1.97  # only proposed
+    (run_id,) = done["runs"]
+    events = client.get(f"/api/v1/runs/{run_id}/files/events.jsonl").text.splitlines()
+    recorded = [e for e in map(json.loads, events) if e["kind"] == "calibration"]
+    assert [e["proposal"] for e in recorded] == [proposal]
+    accepted = client.get("/api/v1/settings/coils").json() | {
+        k: proposal[k] for k in ("f_down_hz", "f_hover_hz", "f_up_hz")
+    }
+    applied = client.put("/api/v1/settings/coils", json=accepted, headers=control)
+    assert applied.json()["f_hover_hz"] == proposal["f_hover_hz"]
 
 
 def test_control_is_refused_while_a_campaign_runs_and_stop_aborts_it(client):
