@@ -12,9 +12,11 @@ and tilt.
 from __future__ import annotations
 
 import argparse
+import csv
 import dataclasses
 import itertools
 import math
+import sys
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -23,6 +25,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from app.calibration.mirror import MirrorCheck
 from app.calibration.scale import ViewScale, measure
 from app.cli.output import print_json
 from app.cli.ranges import quantity, writable_file
@@ -36,7 +39,7 @@ SAMPLED_FRAMES = 31
 def register(commands: Any) -> None:
     p = commands.add_parser(
         "calibrate",
-        help="measure the rig's constants from the rig (scale: from the channel's walls)",
+        help="measure the rig's constants from the rig (scale: the walls; mirror: a run)",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -56,6 +59,17 @@ def register(commands: Any) -> None:
         help="the channel's inner diameter (default: [channel] diameter_mm)",
     )
     scale.set_defaults(handler=run_scale)
+    mirror = what.add_parser(
+        "mirror",
+        help="the mirror's alignment over a run: the views' x disagreement, mean and spread",
+        description=MirrorCheck.__doc__,
+    )
+    mirror.add_argument(
+        "table",
+        type=Path,
+        help="a run's directory, its telemetry.csv, or a CSV from `helixlab track`",
+    )
+    mirror.set_defaults(handler=run_mirror)
 
 
 def run_scale(args: argparse.Namespace) -> int:
@@ -79,6 +93,28 @@ def run_scale(args: argparse.Namespace) -> int:
             "views": {"xy": _summary(xy), "xz": _summary(xz)},
         }
     )
+    return 0
+
+
+def run_mirror(args: argparse.Namespace) -> int:
+    path = args.table / "telemetry.csv" if args.table.is_dir() else args.table
+    try:
+        with path.open(newline="") as table:
+            rows = csv.DictReader(line for line in table if not line.startswith("#"))
+            if "x_disagreement_mm" not in (rows.fieldnames or []):
+                raise ValueError(
+                    f"{path} has no x_disagreement_mm column (recorded before helixlab kept it)"
+                )
+            check = MirrorCheck()
+            for row in rows:
+                cell = row["x_disagreement_mm"]
+                check.add(float(cell) if cell else None)
+    except OSError as error:
+        raise ValueError(f"cannot read {path}: {error.strerror}") from None
+    report = check.report()
+    print_json({"table": str(path), **report})
+    if report["warning"]:
+        print(f"warning: {report['warning']}", file=sys.stderr)
     return 0
 
 

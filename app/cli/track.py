@@ -1,6 +1,7 @@
 """`helixlab track VIDEO --out CSV`: the swimmer's position in every frame of a recorded video.
 
-Columns: frame, time_s, x_mm, y_mm, z_mm, found (x, y, z empty where it was not found). The
+Columns: frame, time_s, x_mm, y_mm, z_mm, found (x, y, z empty where it was not found), and
+x_disagreement_mm (x seen directly minus x in the mirror: `helixlab calibrate mirror`). The
 regions, scale, conventions (x origin, the signs of y and z) and pipeline come from --config
 (its camera and vision sections), else from the simulated rig's defaults; the flags override
 either. The CSV's first line, a `#` comment, and the JSON summary state the conventions used.
@@ -42,6 +43,10 @@ def region(text: str) -> Region:
 def pair(text: str) -> tuple[float, float]:
     low, high = _numbers(text, 2, float)
     return (low, high)
+
+
+def _mm(value: float | None) -> str:
+    return "" if value is None else f"{value:.5f}"
 
 
 def register(commands: Any) -> None:
@@ -100,12 +105,13 @@ def run(args: argparse.Namespace) -> int:
     with args.out.open("w", newline="") as out:
         out.write(f"# conventions: {json.dumps(used)}\n")
         writer = csv.writer(out)
-        writer.writerow(["frame", "time_s", "x_mm", "y_mm", "z_mm", "found"])
+        writer.writerow(["frame", "time_s", "x_mm", "y_mm", "z_mm", "found", "x_disagreement_mm"])
         for number, time_s, grey in video:
             check_fits(grey.shape, settings.xy, settings.xz)
             seen = estimate(Frame(number, time_s, grey), settings)
-            cells = ["" if v is None else f"{v:.5f}" for v in seen.position_mm or (None,) * 3]
-            writer.writerow([number, f"{time_s:.6f}", *cells, int(seen.found)])
+            position = seen.position_mm or (None,) * 3
+            x, y, z, disagreement = (_mm(v) for v in (*position, seen.x_disagreement_mm))
+            writer.writerow([number, f"{time_s:.6f}", x, y, z, int(seen.found), disagreement])
             found += seen.found
             frames += 1
     print_json(

@@ -7,7 +7,8 @@ the engine goes IDLE (completed) or FAULT (fault). Its directory holds:
   loses at most the segment being written;
 - `telemetry.csv`: one row per frame, flushed as it goes;
 - `events.jsonl`: one JSON line per event, each with its frame number, fsynced;
-- `run.json`: the configuration snapshot, versions, start, and (at the end) the outcome.
+- `run.json`: the configuration snapshot, versions, start, and (at the end) the outcome and
+  the mirror's alignment over the run (`app.calibration.mirror`).
 
 The engine thread only queues messages (`__call__`); a writer thread does the writing, so a
 slow disk never slows the loop.
@@ -35,6 +36,7 @@ from typing import IO, Any
 import cv2
 import numpy as np
 
+from app.calibration.mirror import MirrorCheck
 from app.loop.modes import Mode
 from app.loop.telemetry import Event, Message, Snapshot
 from app.server.catalog import Catalog, now_iso
@@ -68,6 +70,7 @@ TELEMETRY_COLUMNS = [
     "truth_x_mm",
     "truth_y_mm",
     "truth_z_mm",
+    "x_disagreement_mm",  # x seen directly minus x seen in the mirror
 ]
 FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT)
 _START = object()  # a request to start recording at the next frame
@@ -120,6 +123,7 @@ def telemetry_row(s: Snapshot) -> list[str]:
         int(s.transducer is not None),
         s.loop_latency_s * 1e3,
         *truth,
+        None if e is None else e.x_disagreement_mm,
     ]
     return [_cell(v) for v in values]
 
@@ -142,6 +146,7 @@ class Run:
         self.fps = fps
         self.frames_per_segment = max(1, round(segment_s * fps))
         self.frames = 0
+        self.mirror = MirrorCheck()
         self._segment: cv2.VideoWriter | None = None
         self._segment_index = 0
         self._telemetry: IO[str] = (self.directory / "telemetry.csv").open("w", newline="")
@@ -172,6 +177,8 @@ class Run:
         self._table.writerow(telemetry_row(snapshot))
         self._telemetry.flush()
         self.frames += 1
+        if snapshot.estimate is not None:
+            self.mirror.add(snapshot.estimate.x_disagreement_mm)
 
     def _video(self, image: np.ndarray) -> None:
         if self._segment is None or self.frames % self.frames_per_segment == 0:
@@ -197,7 +204,11 @@ class Run:
         # what the table holds whole: after a failed write, the truth, not the count of tries
         self.frames = recorded_extent(self.directory)[0]
         self.header.update(
-            outcome=outcome, outcome_reason=reason, ended_at=now_iso(), frames=self.frames
+            outcome=outcome,
+            outcome_reason=reason,
+            ended_at=now_iso(),
+            frames=self.frames,
+            mirror=self.mirror.report(),
         )
         self._write_header()
 

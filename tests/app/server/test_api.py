@@ -178,7 +178,8 @@ def test_the_hover_calibration_over_http_proposes_records_and_waits_for_acceptan
     control = locked(client)
     bad = client.post("/api/v1/calibrate/hover", json={"rates_hz": [-1.0]})
     assert bad.status_code == 422
-    submitted = client.post("/api/v1/calibrate/hover", json=request)  # where it is seen now
+    request["target_mm"] = [9.0, 0.0, 0.0]  # where it lies in IDLE (x 3 mm) is near the bottom
+    submitted = client.post("/api/v1/calibrate/hover", json=request)
     assert submitted.status_code == 201, submitted.text
     url = f"/api/v1/campaigns/{submitted.json()['id']}"
     done = wait_for(lambda: (c := client.get(url).json())["status"] not in ACTIVE and c)
@@ -192,11 +193,25 @@ def test_the_hover_calibration_over_http_proposes_records_and_waits_for_acceptan
     events = client.get(f"/api/v1/runs/{run_id}/files/events.jsonl").text.splitlines()
     recorded = [e for e in map(json.loads, events) if e["kind"] == "calibration"]
     assert [e["proposal"] for e in recorded] == [proposal]
+    mirror = client.get(f"/api/v1/runs/{run_id}").json()["header"]["mirror"]
+    assert mirror["frames_with_both_views"] > 0
+    assert mirror["warning"] is None  # the simulated mirror is aligned
     accepted = client.get("/api/v1/settings/coils").json() | {
         k: proposal[k] for k in ("f_down_hz", "f_hover_hz", "f_up_hz")
     }
     applied = client.put("/api/v1/settings/coils", json=accepted, headers=control)
     assert applied.json()["f_hover_hz"] == proposal["f_hover_hz"]
+
+
+def test_the_hover_calibration_needs_a_swimmer_in_view_or_a_target(tmp_path):
+    blind = {"minor_axis_px": [1, 2]}  # no blob is that thin: the swimmer is never seen
+    with client_for(tmp_path, vision=blind) as client:
+        locked(client)
+        wait_for(lambda: client.get("/api/v1/state").json()["frame"] > 3)
+        unseen = client.post("/api/v1/calibrate/hover", json={})
+        assert unseen.status_code == 409
+        assert "not in view" in unseen.json()["detail"]
+        assert client.get("/api/v1/campaigns").json() == []
 
 
 def test_control_is_refused_while_a_campaign_runs_and_stop_aborts_it(client):
