@@ -85,6 +85,14 @@ def vision_speed(repeats: int) -> dict[str, float]:
     cv2.setNumThreads(1)  # one core
     try:
         ours_s = _median_s(repeats, lambda: [find_swimmer(r, config.vision) for r in regions])
+        # `helixlab track`'s learned light (here a flat one: the same work per frame)
+        lights = [np.full(r.shape, float(np.median(r)), np.float32) for r in regions]
+        learned_s = _median_s(
+            repeats,
+            lambda: [
+                find_swimmer(r, config.vision, g) for r, g in zip(regions, lights, strict=True)
+            ],
+        )
     finally:
         cv2.setNumThreads(threads)
     theirs_s = _median_s(
@@ -98,7 +106,8 @@ def vision_speed(repeats: int) -> dict[str, float]:
         gap = float(np.hypot(ours.column_px - theirs[0], ours.row_px - theirs[1]))
         disagreement_px = max(disagreement_px, gap)
     return {
-        "vision_ms_per_frame": ours_s * 1e3,
+        "vision_ms_per_frame": ours_s * 1e3,  # the light beside the swimmer, as the engine
+        "vision_learned_light_ms_per_frame": learned_s * 1e3,
         "vision_skimage_ms_per_frame": theirs_s * 1e3,
         "vision_speedup_vs_skimage": theirs_s / ours_s,
         "vision_centroid_gap_vs_skimage_px": disagreement_px,

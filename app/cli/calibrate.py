@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
-import itertools
 import math
 import sys
 from datetime import UTC, datetime
@@ -29,7 +28,7 @@ from app.calibration.mirror import MirrorCheck
 from app.calibration.scale import ViewScale, measure
 from app.cli.output import print_json
 from app.cli.ranges import quantity, writable_file
-from app.cli.video import GreyVideo, check_fits
+from app.cli.video import check_fits, sampled_frames
 from app.config import load_config
 from drivers.base import Region
 
@@ -125,13 +124,7 @@ def read_still(source: Path) -> NDArray[np.float64]:
         return image.astype(np.float64)
     if not source.is_file():
         raise ValueError(f"cannot read {source}: no such file")
-    video = GreyVideo(source)
-    every = max(1, video.frame_count // SAMPLED_FRAMES)
-    sampled = (grey for number, _, grey in video if number % every == 0)
-    frames = list(itertools.islice(sampled, SAMPLED_FRAMES))
-    if not frames:
-        raise ValueError(f"{source} has no frames")
-    return np.median(np.stack(frames), axis=0)
+    return np.median(np.stack(sampled_frames(source, SAMPLED_FRAMES)), axis=0)
 
 
 def _summary(view: ViewScale) -> dict[str, Any]:

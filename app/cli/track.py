@@ -13,16 +13,24 @@ import argparse
 import csv
 import dataclasses
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from app.cli.output import print_json
 from app.cli.ranges import quantity, writable_file
-from app.cli.video import GreyVideo, check_fits
+from app.cli.video import GreyVideo, check_fits, sampled_frames
 from app.config import VisionConfig, load_config
-from app.loop.vision import conventions, estimate
+from app.loop.background import median_light
+from app.loop.vision import FloatImage, VisionSettings, conventions, estimate
 from app.rig import vision_settings
 from drivers.base import Frame, Region
+
+SAMPLED_FRAMES = 31  # learning the light: enough that a moving swimmer leaves no trace
+Lights = tuple[FloatImage | None, FloatImage | None]
 
 
 def _numbers(text: str, count: int, kind: type) -> tuple[Any, ...]:
@@ -43,6 +51,26 @@ def region(text: str) -> Region:
 def pair(text: str) -> tuple[float, float]:
     low, high = _numbers(text, 2, float)
     return (low, high)
+
+
+def _light_model(
+    kind: str, video: Path, settings: VisionSettings
+) -> Callable[[NDArray[np.uint8]], Lights]:
+    """What each frame's darkness weight is taken against (--background)."""
+    if kind == "median":
+        sampled = sampled_frames(video, SAMPLED_FRAMES)
+        check_fits(sampled[0].shape, settings.xy, settings.xz)
+        learned = median_light(sampled, settings)
+        return lambda _: learned
+    if kind == "none":
+        return lambda grey: (_grey(grey, settings.xy), _grey(grey, settings.xz))
+    return lambda _: (None, None)
+
+
+def _grey(image: NDArray[np.uint8], region: Region) -> FloatImage:
+    """One grey for the whole region, its median: the lab's background."""
+    crop = region.crop(image)
+    return np.full(crop.shape, np.median(crop), np.float32)
 
 
 def _mm(value: float | None) -> str:
@@ -70,6 +98,15 @@ def register(commands: Any) -> None:
     p.add_argument("--y-sign", type=int, choices=(1, -1), help="+1: y grows with the row")
     p.add_argument(
         "--z-sign", type=int, choices=(1, -1), help="+1: z grows with the row (the mirror: -1)"
+    )
+    p.add_argument(
+        "--background",
+        choices=("median", "local", "none"),
+        default="median",
+        help="the light the darkness weight is taken against: median (default), the per-pixel "
+        f"median of {SAMPLED_FRAMES} frames spread over the video with the swimmer masked out "
+        "(where it never moved, as local); local, the light beside the swimmer in each frame "
+        "(as the live engine); none, the region's median grey (the lab's pipeline)",
     )
     p.add_argument("--minor-axis-px", type=pair, metavar="A,B", help="accepted minor axis range")
     p.add_argument("--major-axis-px", type=pair, metavar="A,B", help="accepted major axis range")
@@ -101,6 +138,7 @@ def run(args: argparse.Namespace) -> int:
     )
     used = conventions(settings)
     video = GreyVideo(args.video)  # a video OpenCV cannot read: said before the CSV is made
+    lights = _light_model(args.background, args.video, settings)
     found = frames = 0
     with args.out.open("w", newline="") as out:
         out.write(f"# conventions: {json.dumps(used)}\n")
@@ -108,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
         writer.writerow(["frame", "time_s", "x_mm", "y_mm", "z_mm", "found", "x_disagreement_mm"])
         for number, time_s, grey in video:
             check_fits(grey.shape, settings.xy, settings.xz)
-            seen = estimate(Frame(number, time_s, grey), settings)
+            seen = estimate(Frame(number, time_s, grey), settings, lights(grey))
             position = seen.position_mm or (None,) * 3
             x, y, z, disagreement = (_mm(v) for v in (*position, seen.x_disagreement_mm))
             writer.writerow([number, f"{time_s:.6f}", x, y, z, int(seen.found), disagreement])
@@ -121,6 +159,7 @@ def run(args: argparse.Namespace) -> int:
             "frames": frames,
             "found": found,
             "found_fraction": found / frames if frames else None,
+            "background": args.background,
             "conventions": used,
         }
     )

@@ -45,6 +45,16 @@ class GreyVideo:
             bar.close()
 
 
+def sampled_frames(path: Path, count: int) -> list[NDArray[np.uint8]]:
+    """Up to `count` grey frames spread evenly over the video (ValueError: it has none)."""
+    video = GreyVideo(path)
+    every = max(1, video.frame_count // count)
+    frames = [grey for number, _, grey in video if number % every == 0][:count]
+    if not frames:
+        raise ValueError(f"{path} has no frames")
+    return frames
+
+
 def check_fits(shape: tuple[int, ...], *regions: Region) -> None:
     """Each region inside frames of this shape, or a ValueError that says which does not."""
     height, width = shape[:2]

@@ -89,6 +89,7 @@ class Blob:
     area_px: float
     major_axis_px: float
     minor_axis_px: float
+    box: tuple[int, int, int, int]  # x, y, width, height of its component in the region
 
 
 @dataclass(frozen=True)
@@ -127,8 +128,12 @@ def _axes_px(moments: dict[str, float]) -> tuple[float, float]:
     return 2.0 * math.sqrt(2.0 * (a + c + root)), 2.0 * math.sqrt(2.0 * max(a + c - root, 0.0))
 
 
-def find_swimmer(region: NDArray[np.uint8], settings: VisionConfig) -> Blob | None:
-    """The component in one region's grey image that best matches the swimmer, or None."""
+def find_swimmer(
+    region: NDArray[np.uint8], settings: VisionConfig, light: FloatImage | None = None
+) -> Blob | None:
+    """The component in one region's grey image that best matches the swimmer, or None.
+    `light`: the region's grey without the swimmer, per pixel (NaN where it is not known), for
+    the darkness weight; where it does not cover the swimmer's box, the light beside it is."""
     smooth = region
     if settings.smoothing_px > 0:
         size = 2 * math.ceil(2.0 * settings.smoothing_px) + 1  # the Gaussian to ±2σ
@@ -155,7 +160,11 @@ def find_swimmer(region: NDArray[np.uint8], settings: VisionConfig) -> Blob | No
         return None
     _, chosen, area, major, minor = best
     x, y, w, h = chosen.box
-    background = local_background(region, x, y, w, h, chosen.wall)
+    known = None if light is None else light[y : y + h, x : x + w]
+    if known is not None and np.isfinite(known).all():
+        background = known
+    else:
+        background = local_background(region, x, y, w, h, chosen.wall)
     # the fraction of the light the swimmer takes, whatever the light there is
     patch = region[y : y + h, x : x + w].astype(np.float32)
     darkness = np.clip(1.0 - patch / np.maximum(background, 1.0), 0.0, None)
@@ -168,6 +177,7 @@ def find_swimmer(region: NDArray[np.uint8], settings: VisionConfig) -> Blob | No
         area,
         major,
         minor,
+        chosen.box,
     )
 
 
@@ -248,10 +258,15 @@ def _light(rows: NDArray[np.uint8]) -> FloatImage:
     return np.asarray(smooth[0], np.float32)
 
 
-def estimate(frame: Frame, settings: VisionSettings) -> Estimate:
-    """Both views of one frame, combined into a position (or "not found")."""
-    xy = find_swimmer(settings.xy.crop(frame.image), settings.pipeline)
-    xz = find_swimmer(settings.xz.crop(frame.image), settings.pipeline)
+def estimate(
+    frame: Frame,
+    settings: VisionSettings,
+    lights: tuple[FloatImage | None, FloatImage | None] = (None, None),
+) -> Estimate:
+    """Both views of one frame, combined into a position (or "not found"); `lights`: each
+    view's light without the swimmer, if known (`find_swimmer`)."""
+    xy = find_swimmer(settings.xy.crop(frame.image), settings.pipeline, lights[0])
+    xz = find_swimmer(settings.xz.crop(frame.image), settings.pipeline, lights[1])
     s = settings.mm_per_px
     x_mm = y_mm = z_mm = disagreement = None
     if xy is not None and xz is not None:

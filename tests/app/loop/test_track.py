@@ -17,11 +17,13 @@ from simulators.twin.channel import Channel
 from simulators.twin.coils import rotating_field_currents
 from simulators.twin.materials import fluid
 from simulators.twin.presets import printed_swimmer
-from simulators.twin.twin import Twin, TwinConfig
+from simulators.twin.twin import Twin, TwinConfig, axis_angle_quaternion
 from tests.console import helixlab
+from tests.poses import UNEVEN, random_pose
 from tests.silhouette import exact_position_mm
 
 FRAMES, BLANK = 12, 3
+UNEVEN_FRAMES = 40
 
 
 @pytest.fixture(scope="module")
@@ -71,13 +73,71 @@ def test_every_frame_is_tracked_to_the_exact_silhouette(recording, tmp_path):
     used, rows = read_track(out)
     assert used == summary["conventions"]
     assert (used["x_origin_mm"], used["y_sign"], used["z_sign"]) == (-0.5, 1, -1)
-    assert list(rows[0]) == ["frame", "time_s", "x_mm", "y_mm", "z_mm", "found"]
+    assert list(rows[0]) == [
+        "frame",
+        "time_s",
+        "x_mm",
+        "y_mm",
+        "z_mm",
+        "found",
+        "x_disagreement_mm",
+    ]
     assert [float(r["time_s"]) for r in rows[:3]] == pytest.approx([0.0, 1 / 30, 2 / 30], abs=1e-6)
     got = np.array([[float(r[k]) for k in ("x_mm", "y_mm", "z_mm")] for r in rows[:FRAMES]])
     assert np.sqrt(np.mean((got - truth) ** 2, axis=0)) == pytest.approx([0, 0, 0], abs=0.03)
     assert np.ptp(got[:, 0]) > 0.1  # it moved
     for row in rows[FRAMES:]:
         assert (row["found"], row["x_mm"], row["y_mm"], row["z_mm"]) == ("0", "", "", "")
+
+
+@pytest.fixture(scope="module")
+def uneven_recording(tmp_path_factory):
+    """A microscope's light (`UNEVEN`: vignetting, gradient, shadow band, noise, blur) in MJPG:
+    the swimmer posed by hand across the view in each frame (so that it uncovers the light
+    everywhere), then frames with nobody in view."""
+    layout = camera_layout(RigConfig())
+    path = tmp_path_factory.mktemp("video") / "uneven.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (576, 740), False)
+    rng = np.random.default_rng(3)
+    truth = []
+    for seed in range(UNEVEN_FRAMES + BLANK):
+        position, axis, roll = random_pose(rng)
+        if seed >= UNEVEN_FRAMES:
+            position = np.array([25e-3, 0.0, 0.0])  # beyond the view
+        config = TwinConfig(
+            swimmer=printed_swimmer(), fluid=fluid("glycerol"), channel=Channel(1.5e-3)
+        )
+        twin = Twin(config, position_m=position, orientation=axis_angle_quaternion(axis, roll))
+        camera = SimulatedCamera(twin, layout, UNEVEN, fps=1e6, seed=seed)  # 1 µs: it stays put
+        camera.open()
+        writer.write(camera.grab().image)
+        truth.append(
+            exact_position_mm(swimmer_outline(config.swimmer, twin.state), layout.x_origin_mm)
+        )
+    writer.release()
+    return path, np.array(truth[:UNEVEN_FRAMES])
+
+
+def test_under_uneven_light_the_learned_and_local_light_meet_the_goal(uneven_recording, tmp_path):
+    """The issue's goal: ≥ 98 % found, RMS ≤ 20 µm and max ≤ 60 µm per axis, no false positives;
+    the region's one grey (the lab's) misses it along x."""
+    video, truth = uneven_recording
+    rms = {}
+    for background in ("median", "local", "none"):
+        out = tmp_path / f"{background}.csv"
+        done = helixlab("track", str(video), "--out", str(out), "--background", background)
+        assert done.returncode == 0, done.stderr
+        assert json.loads(done.stdout)["background"] == background
+        rows = read_track(out)[1]
+        assert all(r["found"] == "0" for r in rows[UNEVEN_FRAMES:])  # nobody there: nobody found
+        found = [k for k, r in enumerate(rows[:UNEVEN_FRAMES]) if r["found"] == "1"]
+        assert len(found) >= 0.98 * UNEVEN_FRAMES, background
+        errors = positions(rows[:UNEVEN_FRAMES]) - truth[found]
+        rms[background] = np.sqrt(np.mean(errors**2, axis=0))
+        if background != "none":
+            assert rms[background] == pytest.approx([0, 0, 0], abs=0.020), background
+            assert np.abs(errors).max(axis=0) == pytest.approx([0, 0, 0], abs=0.060), background
+    assert rms["none"][0] > 2 * rms["median"][0]
 
 
 def test_bad_input_is_one_clear_line(recording, tmp_path):

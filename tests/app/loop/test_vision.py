@@ -16,16 +16,12 @@ from simulators.twin.channel import Channel
 from simulators.twin.materials import fluid
 from simulators.twin.presets import printed_swimmer
 from simulators.twin.twin import Twin, TwinConfig, axis_angle_quaternion
+from tests.poses import UNEVEN, random_pose
 from tests.silhouette import exact_position_mm
 
 SETTINGS = VisionSettings(xy=Region(0, 0, 575, 284), xz=Region(0, 475, 575, 264))
 HARSH = RenderStyle(
     noise_sigma=6.0, blur_sigma_px=1.5, shadow_offset_px=(4.0, 6.0), shadow_depth=40.0
-)
-# a real microscope's light: 18 % vignetting, a 10 % gradient along the channel, a 10 % shadow
-# band across it (its edges soft over 30 px), noise σ 5 and a slight blur
-UNEVEN = RenderStyle(
-    noise_sigma=5.0, blur_sigma_px=1.0, vignetting=0.18, gradient=0.10, shadow_band=(0.10, 300, 120)
 )
 
 
@@ -42,15 +38,6 @@ def snapshot(position_m, axis, roll_rad, style, seed):
     camera = SimulatedCamera(twin, style=style, fps=1e6, seed=seed)  # 1 µs: it stays put
     camera.open()
     return camera.grab(), swimmer_outline(config.swimmer, twin.state)
-
-
-def random_pose(rng):
-    """Somewhere in the view, turned about an axis near x: a roll that sets the helix's phase
-    in the picture, and a tilt of up to about 0.2 rad."""
-    x, y, z = rng.uniform(5e-3, 13e-3), rng.uniform(-0.5e-3, 0.5e-3), rng.uniform(-0.5e-3, 0.5e-3)
-    position = np.array([x, y, z])
-    axis = np.array([1.0, rng.normal(0.0, 0.05), rng.normal(0.0, 0.05)])
-    return position, axis, rng.uniform(0.0, 2.0 * math.pi)
 
 
 @pytest.mark.parametrize("style", [RenderStyle(), HARSH], ids=["clean", "noise-blur-shadow"])
