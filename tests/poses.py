@@ -13,6 +13,19 @@ UNEVEN = RenderStyle(
 )
 
 
+def random_lighting(seed: int) -> RenderStyle:
+    """A microscope's light the vision has not seen: vignetting 15–25 %, a gradient of up to
+    15 % either way along the channel, a shadow band of 5–15 % somewhere, noise σ 4–6, blur."""
+    rng = np.random.default_rng(seed)
+    return RenderStyle(
+        noise_sigma=rng.uniform(4.0, 6.0),
+        blur_sigma_px=rng.uniform(0.6, 1.2),
+        vignetting=rng.uniform(0.15, 0.25),
+        gradient=rng.uniform(-0.15, 0.15),
+        shadow_band=(rng.uniform(0.05, 0.15), rng.uniform(100, 475), rng.uniform(60, 200)),
+    )
+
+
 def random_pose(rng):
     """Somewhere in the view, turned about an axis near x: a roll that sets the helix's phase
     in the picture, and a tilt of up to about 0.2 rad."""

@@ -16,7 +16,7 @@ from simulators.twin.channel import Channel
 from simulators.twin.materials import fluid
 from simulators.twin.presets import printed_swimmer
 from simulators.twin.twin import Twin, TwinConfig, axis_angle_quaternion
-from tests.poses import UNEVEN, random_pose
+from tests.poses import UNEVEN, random_lighting, random_pose
 from tests.silhouette import exact_position_mm
 
 SETTINGS = VisionSettings(xy=Region(0, 0, 575, 284), xz=Region(0, 475, 575, 264))
@@ -53,20 +53,25 @@ def test_position_is_the_silhouettes_centroid_within_0_03_mm_rms(style):
     assert np.all(rms_mm <= 0.03), rms_mm
 
 
-def test_uneven_light_and_compression_do_not_move_the_position():
+@pytest.mark.parametrize(
+    "lighting", [None, 11, 12, 13], ids=["uneven", "seed11", "seed12", "seed13"]
+)
+def test_uneven_light_and_compression_do_not_move_the_position(lighting):
     """The darkness weight is the fraction of the light taken, against the light beside the
-    swimmer in each column: the regional median grey made x 0.04 mm RMS wrong here (0.06 max)."""
+    swimmer in each column: the regional median grey made x 0.04 mm RMS wrong under `UNEVEN`
+    (0.06 max). Also under light fields drawn at random (`random_lighting`)."""
+    style = UNEVEN if lighting is None else random_lighting(lighting)
     rng = np.random.default_rng(7)  # the poses of the test above, all found on clean frames
     errors = []
     for seed in range(24):
-        frame, outline = snapshot(*random_pose(rng), UNEVEN, seed)
+        frame, outline = snapshot(*random_pose(rng), style, seed)
         found = estimate(Frame(frame.number, frame.timestamp_s, mjpg(frame.image)), SETTINGS)
         assert found.found, f"pose {seed} not found"
         errors.append(np.subtract(found.position_mm, exact_position_mm(outline)))
     assert np.sqrt(np.mean(np.square(errors), axis=0)) == pytest.approx([0, 0, 0], abs=0.020)
     assert np.abs(errors).max(axis=0) == pytest.approx([0, 0, 0], abs=0.060)
     for seed in range(6):  # the same light, nobody in view
-        beyond, _ = snapshot(np.array([25e-3, 0.0, 0.0]), [1.0, 0.0, 0.0], 0.0, UNEVEN, seed)
+        beyond, _ = snapshot(np.array([25e-3, 0.0, 0.0]), [1.0, 0.0, 0.0], 0.0, style, seed)
         assert not estimate(Frame(0, 0.0, mjpg(beyond.image)), SETTINGS).found
 
 
