@@ -5,11 +5,14 @@ queue it on a running server instead (and follow it).
 With --virtual-time the rig runs as fast as the CPU allows and the result depends only on the
 seed; without it, at the camera's frame rate. `--config` takes the rig's parameters (swimmer,
 fluid, channel, presets, limits) from a file; --sim then swaps every instrument for its twin.
+`--record DIR` records the runs and the campaign in DIR as the server would (for `helixlab
+report`).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 from pathlib import Path
 from typing import Any
@@ -22,6 +25,7 @@ from app.rig import assemble
 from app.server.campaigns.runner import CampaignRunner
 from app.server.campaigns.spec import load_campaign
 from app.server.client import Client
+from app.server.recorded_campaign import recorded_campaign
 
 
 def register(commands: Any) -> None:
@@ -40,6 +44,12 @@ def register(commands: Any) -> None:
     )
     run_parser.add_argument("--seed", type=int, help="the simulation's seed (default: config's)")
     run_parser.add_argument("--config", type=Path, help="the rig's TOML file")
+    run_parser.add_argument(
+        "--record",
+        type=Path,
+        metavar="DIR",
+        help="record its runs (video, telemetry, events) and itself in DIR, as the server does",
+    )
     run_parser.add_argument(
         "--json", action="store_true", help="print the results as JSON (the default and only form)"
     )
@@ -71,10 +81,20 @@ def run(args: argparse.Namespace) -> int:
     config = simulated(load_config(args.config), args.seed)
     planned = len(campaign.expanded())
     bar = ProgressBar(planned, campaign.name)
-    with assemble(config, pace=None if args.virtual_time else WallClock()) as rig:
-        runner = CampaignRunner(Engine(rig), progress=lambda i, n, action: bar.update(i, action))
+    with (
+        assemble(config, pace=None if args.virtual_time else WallClock()) as rig,
+        contextlib.ExitStack() as recording,
+    ):
+        engine = Engine(rig)
+        if args.record is not None:
+            finish = recording.enter_context(
+                recorded_campaign(args.record, config, engine, campaign)
+            )
+        runner = CampaignRunner(engine, progress=lambda i, n, action: bar.update(i, action))
         try:
             results = runner.run(campaign)
+            if args.record is not None:
+                finish(results)
         finally:
             bar.update(planned, "finished")
             bar.close()
@@ -84,6 +104,7 @@ def run(args: argparse.Namespace) -> int:
             "campaign": campaign.name,
             "seed": config.seed,
             "virtual_time": args.virtual_time,
+            "recorded_in": None if args.record is None else str(args.record),
             "completed": all(o in ("reached", "done") for o in outcomes),
             "steps": [dataclasses.asdict(r) for r in results],
         }

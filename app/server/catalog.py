@@ -7,6 +7,7 @@ it after a crash marks whatever was running as interrupted — its files stay as
 from __future__ import annotations
 
 import json
+import secrets
 import sqlite3
 import threading
 from collections.abc import Iterator
@@ -40,6 +41,10 @@ CREATE TABLE IF NOT EXISTS campaigns (
 
 
 INTERRUPTED = "the server stopped during the run"
+
+
+def new_campaign_id() -> str:
+    return "c-" + secrets.token_hex(4)
 
 
 def now_iso() -> str:

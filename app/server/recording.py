@@ -37,8 +37,11 @@ import cv2
 import numpy as np
 
 from app.calibration.mirror import MirrorCheck
+from app.config import RigConfig
 from app.loop.modes import Mode
 from app.loop.telemetry import Event, Message, Snapshot
+from app.loop.vision import conventions
+from app.rig import vision_settings
 from app.server.catalog import Catalog, now_iso
 from app.server.disk import DataDisk
 from app.server.recovery import event_line, recorded_extent
@@ -86,6 +89,15 @@ def versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             found[name] = "not installed"
     return found
+
+
+def run_header(config: RigConfig) -> dict[str, Any]:
+    """What every run's run.json says of the rig it ran on: its configuration and the
+    conventions that turned pixels into millimetres."""
+    return {
+        "config": config.model_dump(mode="json"),
+        "conventions": conventions(vision_settings(config)),
+    }
 
 
 def new_run_id() -> str:

@@ -28,14 +28,13 @@ from app.loop.clock import WallClock
 from app.loop.commands import Command, EmergencyStop, ExternalFault, Note, Stop
 from app.loop.engine import Engine
 from app.loop.telemetry import Event, Message, Snapshot
-from app.loop.vision import conventions
-from app.rig import Rig, assemble, vision_settings
+from app.rig import Rig, assemble
 from app.server.campaigns.links import ThreadedEngine
-from app.server.campaigns.runner import CampaignControl, CampaignRunner
+from app.server.campaigns.runner import CampaignControl, CampaignRunner, campaign_status
 from app.server.campaigns.spec import Campaign
-from app.server.catalog import Catalog
+from app.server.catalog import Catalog, new_campaign_id
 from app.server.disk import DataDisk
-from app.server.recording import Recorder
+from app.server.recording import Recorder, run_header
 from app.server.recovery import recover_runs
 from app.supervisor.heartbeat import HeartbeatSender
 
@@ -169,7 +168,7 @@ class CampaignQueue:
             raise OverflowError(
                 f"the campaign queue is full ({waiting} waiting); clear it or wait for them"
             )
-        campaign_id = "c-" + secrets.token_hex(4)
+        campaign_id = new_campaign_id()
         spec = campaign.model_dump(mode="json")
         self.catalog.add_campaign(campaign_id, campaign.name, spec, len(campaign.expanded()))
         self._wake.set()
@@ -256,10 +255,7 @@ class CampaignQueue:
         try:
             outcomes = CampaignRunner(link, progress, self._control).run(campaign)
             results = [r.__dict__ for r in outcomes]
-            if self._control.aborted.is_set():
-                status = "aborted"
-            elif all(r.outcome in ("reached", "done") for r in outcomes):
-                status = "completed"
+            status = campaign_status(outcomes, self._control.aborted.is_set())
         except Exception:
             log.exception("campaign %s failed", campaign_id)
         finally:
@@ -300,10 +296,7 @@ class Service:
             self.recorder = Recorder(
                 data_root,
                 self.catalog,
-                {
-                    "config": config.model_dump(mode="json"),
-                    "conventions": conventions(vision_settings(config)),
-                },
+                run_header(config),
                 config.camera.fps,
                 config.server.video_segment_s,
                 disk=self.disk,

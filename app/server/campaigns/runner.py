@@ -338,6 +338,14 @@ class CampaignRunner:
         return result
 
 
+def campaign_status(results: list[StepResult], aborted: bool = False) -> str:
+    """A campaign's ending in the catalog's words: aborted, completed (every step reached or
+    done), or failed."""
+    if aborted:
+        return "aborted"
+    return "completed" if all(r.outcome in ("reached", "done") for r in results) else "failed"
+
+
 def _axial_velocity_mm_s(snapshots: list[Snapshot]) -> float | None:
     """Least-squares slope of the estimated x against time; None with fewer than 2 estimates."""
     points = [
