@@ -28,6 +28,7 @@ def recorded_campaign(
     """A campaign run outside the server (`helixlab campaign run --record DIR`), recorded as the
     server records one: runs under `data_root/runs`, the campaign and its results in the
     catalog. Yields `finish(results)`, which writes its ending; every run is closed on exit."""
+    data_root = data_root.resolve()  # the catalog keeps each run's directory as given
     data_root.mkdir(parents=True, exist_ok=True)
     disk = DataDisk(data_root, round(config.server.min_free_disk_mb * 1e6))
     if disk.full is not None:
@@ -67,3 +68,4 @@ def recorded_campaign(
         recorder.close()
         if not ended:  # the run raised: the record says so
             catalog.update_campaign(campaign_id, status="failed")
+        catalog.close()

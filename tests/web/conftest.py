@@ -19,9 +19,10 @@ from playwright.sync_api import Browser, ConsoleMessage, Page, Route, sync_playw
 from playwright.sync_api import Error as PlaywrightError
 
 from app.bench_panel import CHROMIUM, launch
+from tests import artifacts
 from tests.servers import free_port, start_server, stop_server
 
-ARTIFACTS = Path(__file__).resolve().parents[2] / ".artifacts" / "panel"
+ARTIFACTS = artifacts.ARTIFACTS / "panel"
 # Chromium logs every non-2xx fetch as a console error; these are the API's refusals, which the
 # panel explains on screen (the tests check that it does).
 REFUSALS = re.compile(r"Failed to load resource: the server responded with a status of 4(09|22|23)")
