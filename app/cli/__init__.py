@@ -17,6 +17,7 @@ from app.cli import (
     campaign,
     check_rig,
     force,
+    report,
     serve,
     sim_instrument,
     simulate,
@@ -39,6 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
         campaign,
         track,
         calibrate,
+        report,
         serve,
     ):
         module.register(commands)

@@ -116,6 +116,17 @@ def test_an_operator_runs_the_whole_experiment_from_the_panel(panels, rig, api, 
     assert len(rows) > 30
     assert {"ACOUSTIC", "START"} <= {r["mode"] for r in rows}
 
+    report = run.get_by_test_id("run-report")
+    report.get_by_role("button", name="Make the report").click()
+    link = report.get_by_role("link", name="Open report.html")
+    expect(link).to_be_visible(timeout=30_000)
+    expect(report.get_by_test_id("report-windows").locator("tbody tr")).to_have_count(1)
+    opened = page.request.get(rig + link.get_attribute("href"))
+    assert opened.ok
+    assert "ACOUSTIC windows" in opened.text()  # its 1.5 s are too short for Δv: it says so
+    assert "shorter than" in opened.text()
+    shoot(page, "16-run-report")
+
 
 @pytest.mark.parametrize("where", ["INITIALIZE", "START", "ACOUSTIC"])
 def test_e_stop_latches_a_fault_with_its_cause_within_a_second(panels, rig, api, where):

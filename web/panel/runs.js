@@ -1,9 +1,9 @@
-// Runs: the list, and a run's page with its events, its telemetry plotted and every file.
+// Runs: the list, and a run's page with its events, its telemetry plotted, every file and its report.
 import uPlot from "uplot";
 import { useEffect, useRef, useState } from "preact/hooks";
 
 import { API, call } from "./api.js";
-import { dateTime, duration } from "./format.js";
+import { dateTime, duration, num } from "./format.js";
 import { EventTable } from "./events.js";
 import { html } from "./html.js";
 import { notify } from "./store.js";
@@ -81,6 +81,39 @@ function eventOf(line) {
   }
 }
 
+/** The run's report (GET /runs/{id}/report): made on request, its windows' numbers here and
+ * the whole of it (plots, every number) in report.html. */
+function RunReport({ id, running }) {
+  const [report, setReport] = useState(null);
+  const [busy, setBusy] = useState(false);
+  const make = async () => {
+    setBusy(true);
+    try {
+      setReport(await call("GET", `/runs/${encodeURIComponent(id)}/report`));
+    } catch (error) {
+      notify(error.message);
+    } finally {
+      setBusy(false);
+    }
+  };
+  const windows = report ? report.acoustic_windows : [];
+  const missing = report ? windows.reduce((n, w) => n + w.not_computed.length, report.not_computed.length) : 0;
+  const um = (v) => (v === null || v === undefined ? "—" : num(v * 1e3, 3));
+  const nn = (v) => (v === null || v === undefined ? "—" : num(v * 1e9, 3));
+  return html`<div data-testid="run-report">
+    <button onClick=${make} disabled=${busy || running}>${busy ? "making the report…" : report ? "Make it again" : "Make the report"}</button>
+    ${running && html` <span>(once the run has ended)</span>`}
+    ${report && html`<p><a href=${report.html} target="_blank" rel="noopener">Open report.html</a>${" "}
+      (plots, every number; ${missing} not computed, with why)</p>
+      ${windows.length ? html`<table data-testid="report-windows">
+        <thead><tr><th>ACOUSTIC at (s)</th><th>Δv ± 95 % (µm/s)</th><th>F measured (nN)</th><th>F predicted (nN)</th></tr></thead>
+        <tbody>${windows.map((w) => html`<tr><td>${num(w.on_s, 4)}</td>
+          <td>${um(w.delta_v_mm_s)} ± ${um(w.delta_v_ci95_mm_s)}</td>
+          <td>${nn(w.force_measured_n)}</td><td>${nn(w.force_predicted_n)}</td></tr>`)}</tbody></table>`
+      : html`<p>No ACOUSTIC window in this run.</p>`}`}
+  </div>`;
+}
+
 export function RunPage({ id }) {
   const [run, setRun] = useState(null);
   const [events, setEvents] = useState([]);
@@ -106,6 +139,8 @@ export function RunPage({ id }) {
     <h3>Files</h3>
     <ul class="files" data-testid="run-files">${run.files.map((name) => html`<li>
       <a href=${`${files}/${name}`} download=${name.split("/").pop()}>${name}</a></li>`)}</ul>
+    <h3>Report</h3>
+    <${RunReport} id=${run.id} running=${run.status === "running"} />
     <h3>Telemetry</h3>
     ${columns ? html`<${TelemetryPlot} columns=${columns} />` : html`<p>loading telemetry…</p>`}
     <h3>Events</h3>

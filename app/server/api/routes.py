@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import threading
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -28,6 +29,7 @@ from app.loop.commands import (
 )
 from app.loop.control import FixedTarget
 from app.loop.modes import TransitionRefusedError, allowed
+from app.report.run_report import write_run_report
 from app.server.api.access import LOCK_COOKIE, Caller, lock_key, role, service_of
 from app.server.api.schemas import (
     AcousticPreview,
@@ -357,6 +359,35 @@ async def run(run_id: str, service: ServiceDep, _: Observer) -> RunReply:
         header = None
     fields = {k: v for k, v in record.items() if k != "directory"}
     return RunReply(**fields, files=files, header=header)
+
+
+@router.get("/runs/{run_id}/report", responses={404: {}, 409: {}, 507: {}})
+async def run_report(run_id: str, service: ServiceDep, _: Observer) -> dict[str, Any]:
+    """The run's report (report.json's numbers, `app.report`), made once the run has ended and
+    kept in its directory as `report/` (report.html, the PNGs: under `files/report/`); made
+    again when the run's table is newer. 409 while the run is being recorded."""
+    record, directory = _run_directory(service, run_id)
+    if record["status"] == "running":
+        raise HTTPException(status.HTTP_409_CONFLICT, f"run {run_id} is still being recorded")
+    made = directory / "report" / "report.json"
+    table = directory / "telemetry.csv"
+    if made.is_file() and (not table.exists() or made.stat().st_mtime >= table.stat().st_mtime):
+        report: dict[str, Any] = json.loads(made.read_text())
+    else:
+        _writable(service)
+        try:
+            report = await asyncio.to_thread(_make_report, directory)
+        except ValueError as error:
+            raise HTTPException(status.HTTP_409_CONFLICT, str(error)) from None
+    return report | {"html": f"{router.prefix}/runs/{run_id}/files/report/report.html"}
+
+
+_reporting = threading.Lock()  # one report at a time: each takes a core for a second or so
+
+
+def _make_report(directory: Path) -> dict[str, Any]:
+    with _reporting:
+        return write_run_report(directory)
 
 
 @router.get("/runs/{run_id}/files/{name:path}")

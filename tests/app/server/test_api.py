@@ -203,6 +203,39 @@ def test_the_hover_calibration_over_http_proposes_records_and_waits_for_acceptan
     assert applied.json()["f_hover_hz"] == proposal["f_hover_hz"]
 
 
+def test_a_runs_report_is_made_once_it_has_ended_and_kept(client):
+    locked(client)
+    campaign = {
+        "steps": [
+            {"action": "initialize", "target_mm": [9.0, 0.0, 0.0], "timeout_s": 30},
+            {"action": "hover", "duration_s": 3},
+            {"action": "acoustic", "duration_s": 3, "frequency_hz": 3.5e6, "amplitude_vpp": 0.1,
+             "burst": {"cycles": 5, "rate_hz": 5000}},
+            {"action": "hover", "duration_s": 3},
+        ]
+    }  # fmt: skip
+    url = f"/api/v1/campaigns/{client.post('/api/v1/campaigns', json=campaign).json()['id']}"
+    run_id = wait_for(lambda: client.get("/api/v1/state").json()["active_run"])
+    assert client.get(f"/api/v1/runs/{run_id}/report").status_code == 409  # still recording
+    assert wait_for(lambda: (c := client.get(url).json())["status"] not in ACTIVE and c)
+    wait_for(lambda: client.get(f"/api/v1/runs/{run_id}").json()["status"] != "running")
+    made = client.get(f"/api/v1/runs/{run_id}/report")
+    assert made.status_code == 200, made.text
+    report = made.json()
+    (window,) = report["acoustic_windows"]
+    assert window["duration_s"] == pytest.approx(3.0, abs=0.1)
+    assert window["delta_v_mm_s"] is not None
+    # the thesis' burst (duty 0.7 %) in a standing wave pushes by nanonewtons: Δv ~ 0
+    assert abs(window["force_predicted_n"]) < 1e-8
+    page = client.get(report["html"])
+    assert page.status_code == 200
+    assert page.headers["content-type"].startswith("text/")
+    assert "data:image/png;base64," in page.text
+    again = client.get(f"/api/v1/runs/{run_id}/report").json()
+    assert again == report  # kept, not made again
+    assert client.get("/api/v1/runs/nope/report").status_code == 404
+
+
 def test_the_hover_calibration_needs_a_swimmer_in_view_or_a_target(tmp_path):
     blind = {"minor_axis_px": [1, 2]}  # no blob is that thin: the swimmer is never seen
     with client_for(tmp_path, vision=blind) as client:
