@@ -15,6 +15,7 @@
   with three panels open.
 - the supervisor (`app.bench_supervisor`): kill -9 of the server, and SIGTERM, to both outputs
   safe.
+- reports (`app.bench_report`): `helixlab report` of a 10-minute run.
 """
 
 from __future__ import annotations
@@ -27,7 +28,14 @@ from typing import Any
 
 import numpy as np
 
-from app import bench_daqmx, bench_loop, bench_panel, bench_server, bench_supervisor
+from app import (
+    bench_daqmx,
+    bench_loop,
+    bench_panel,
+    bench_report,
+    bench_server,
+    bench_supervisor,
+)
 from simulators.twin.acoustics import AcousticField, Burst, attenuation_np_m
 from simulators.twin.chain import acoustic_load, helix_chain
 from simulators.twin.channel import Channel
@@ -146,4 +154,5 @@ def run_all(quick: bool = False) -> dict[str, Any]:
     results.update(bench_server.server_benchmarks(1.0 if quick else 10.0))
     results.update(bench_panel.panel_benchmarks(1.0 if quick else 10.0))
     results.update(bench_supervisor.supervisor_benchmarks(1 if quick else 5))
+    results.update(bench_report.report_benchmarks(1.0 if quick else 10.0))
     return results

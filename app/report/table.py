@@ -71,6 +71,7 @@ def load_run(source: Path) -> RunTable:
     events = _events(directory / "events.jsonl") if directory is not None else []
     with path.open(newline="") as table:
         rows = list(csv.DictReader(line for line in table if not line.startswith("#")))
+    rows = [r for r in rows if None not in r.values()]  # a last row cut short by a crash
     if not rows:
         raise ValueError(f"{path} has no rows")
     columns = set(rows[0])
