@@ -93,12 +93,16 @@ def analyse(table: RunTable) -> dict[str, Any]:
     ]
     if not report["acoustic_windows"]:
         missing.append("Δv and force: the run has no ACOUSTIC window")
+    report["force_model"] = None
     if config is not None:
-        report["force_model"] = {
-            "axial_resistance_n_s_m": force.axial_resistance_n_s_m(config),
-            "visible_offset_mm": force.visible_offset_mm(config),
-            "wave": config.transducer.wave,
-        }
+        try:
+            report["force_model"] = {
+                "axial_resistance_n_s_m": force.axial_resistance_n_s_m(config),
+                "visible_offset_mm": force.visible_offset_mm(config),
+                "wave": config.transducer.wave,
+            }
+        except ValueError as error:
+            missing.append(f"force model: {error}")
     report["not_computed"] = missing
     return report
 
