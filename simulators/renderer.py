@@ -205,8 +205,18 @@ def _cylinder_outline_px(
     return hull
 
 
-def coverage(outline: Outline, layout: CameraLayout, view: View) -> NDArray[np.float32]:
-    """Fraction of each pixel of the region covered by the swimmer's silhouette."""
+@dataclass(frozen=True)
+class Drawn:
+    """The swimmer's silhouette in one region: its box there and each pixel's covered fraction."""
+
+    column: int  # the box's first column and row in the region
+    row: int
+    coverage: NDArray[np.float32]
+
+
+def coverage(outline: Outline, layout: CameraLayout, view: View) -> Drawn | None:
+    """Fraction of each pixel of the swimmer's box in the region that its silhouette covers
+    (every pixel outside the box: none); None when it is out of the region's view."""
     region = layout.region(view)
     scale_m = layout.mm_per_px * 1e-3
     offset = np.array([region.x, region.y], dtype=float)
@@ -226,9 +236,8 @@ def coverage(outline: Outline, layout: CameraLayout, view: View) -> NDArray[np.f
     hi = np.ceil(extent.max(axis=0) + tube_radius + 2).astype(int)
     lo = np.maximum(lo, 0)
     hi = np.minimum(hi, [region.width, region.height])
-    result = np.zeros((region.height, region.width), np.float32)
     if np.any(hi <= lo):
-        return result  # out of view
+        return None
     box = hi - lo
     canvas = np.zeros((box[1] * SUPERSAMPLE, box[0] * SUPERSAMPLE), np.uint8)
     _draw_tube(canvas, path - lo, tube_radius)
@@ -236,8 +245,7 @@ def coverage(outline: Outline, layout: CameraLayout, view: View) -> NDArray[np.f
         quad = _fixed(_inset_convex(head - lo, EDGE_SPREAD_PX))
         cv2.fillConvexPoly(canvas, quad, 255, cv2.LINE_8, SHIFT)
     small = cv2.resize(canvas, (int(box[0]), int(box[1])), interpolation=cv2.INTER_AREA)
-    result[lo[1] : hi[1], lo[0] : hi[0]] = small.astype(np.float32) / np.float32(255.0)
-    return result
+    return Drawn(int(lo[0]), int(lo[1]), small.astype(np.float32) / np.float32(255.0))
 
 
 def _walls(region: Region, radius_px: float, width_px: float) -> FloatArray:
@@ -254,6 +262,52 @@ def _walls(region: Region, radius_px: float, width_px: float) -> FloatArray:
     return np.broadcast_to(cover, (region.height, region.width))
 
 
+@dataclass(frozen=True)
+class Scene:
+    """The frame with nobody in it, which every frame shares: the background and the walls
+    (unlit), the light, and the lit scene blurred (noise comes on top, per frame)."""
+
+    unlit: NDArray[np.float32]
+    light: NDArray[np.float32] | None
+    blurred: NDArray[np.float32]
+
+
+@functools.lru_cache(maxsize=8)
+def scene(layout: CameraLayout, style: RenderStyle, channel_radius_m: float | None) -> Scene:
+    unlit = np.full((layout.height_px, layout.width_px), style.background, dtype=np.float32)
+    if channel_radius_m is not None:
+        for view in ("xy", "xz"):
+            region = layout.region(view)
+            region.crop(unlit)[:] -= (style.background - style.wall) * _walls(
+                region, channel_radius_m / (layout.mm_per_px * 1e-3), style.wall_width_px
+            )
+    light = None
+    if style.vignetting or style.gradient or style.shadow_band[0]:
+        light = illumination(
+            layout.height_px, layout.width_px, style.vignetting, style.gradient, style.shadow_band
+        )
+    lit = unlit if light is None else unlit * light
+    blurred = _blur(lit, style.blur_sigma_px)
+    for image in (unlit, blurred):
+        image.setflags(write=False)
+    return Scene(unlit, light, blurred)
+
+
+def _blur(image: NDArray[np.float32], sigma_px: float) -> NDArray[np.float32]:
+    if sigma_px <= 0:
+        return image.copy()
+    return np.asarray(cv2.GaussianBlur(image, (0, 0), sigma_px), np.float32)
+
+
+def _reach_px(sigma_px: float) -> int:
+    """How far OpenCV's Gaussian of this σ reaches (its kernel's half width, float images)."""
+    return 0 if sigma_px <= 0 else (round(sigma_px * 8 + 1) | 1) // 2
+
+
+def _window(lo: int, hi: int, margin: int, size: int) -> tuple[int, int]:
+    return max(0, lo - margin), min(size, hi + margin)
+
+
 def render(
     outline: Outline,
     layout: CameraLayout,
@@ -261,33 +315,60 @@ def render(
     rng: np.random.Generator,
     channel_radius_m: float | None = None,
 ) -> NDArray[np.uint8]:
-    image = np.full((layout.height_px, layout.width_px), style.background, dtype=np.float32)
+    """The frame: the shared scene, changed only around the swimmer. Blur and light are
+    linear, so the swimmer's change (and its shadow's) is lit and blurred on its own, in a
+    window twice the blur's reach around it, whose edges the blur then sees as the zeros they
+    are: the frame is the one a whole-image composition makes (to float rounding)."""
+    shared = scene(layout, style, channel_radius_m)
+    image = shared.blurred.copy()
+    shadow_sigma_px = 3.0
     for view in ("xy", "xz"):
         region = layout.region(view)
-        patch = region.crop(image)  # a view: drawing into it draws into the image
-        if channel_radius_m is not None:
-            patch -= (style.background - style.wall) * _walls(
-                region, channel_radius_m / (layout.mm_per_px * 1e-3), style.wall_width_px
-            )
-        silhouette = coverage(outline, layout, view)
+        drawn = coverage(outline, layout, view)
+        if drawn is None:
+            continue
+        height, width = drawn.coverage.shape
+        margin = 0
+        if style.shadow_depth > 0:
+            shift = max(abs(v) for v in style.shadow_offset_px)
+            margin = int(np.ceil(shift)) + 2 * _reach_px(shadow_sigma_px)
+        x0, x1 = _window(drawn.column, drawn.column + width, margin, region.width)
+        y0, y1 = _window(drawn.row, drawn.row + height, margin, region.height)
+        silhouette = np.zeros((y1 - y0, x1 - x0), np.float32)
+        top, left = drawn.row - y0, drawn.column - x0
+        silhouette[top : top + height, left : left + width] = drawn.coverage
+        rows, columns = slice(region.y + y0, region.y + y1), slice(region.x + x0, region.x + x1)
+        unlit = shared.unlit[rows, columns]
+        patch = unlit.copy()
         if style.shadow_depth > 0:
             dx, dy = style.shadow_offset_px
-            shift = np.array([[1, 0, dx], [0, 1, dy]], dtype=np.float32)
+            move = np.array([[1, 0, dx], [0, 1, dy]], dtype=np.float32)
             size = (silhouette.shape[1], silhouette.shape[0])
-            shadow = cv2.GaussianBlur(cv2.warpAffine(silhouette, shift, size), (0, 0), 3.0)
+            shadow = cv2.GaussianBlur(cv2.warpAffine(silhouette, move, size), (0, 0), 3.0)
             patch -= style.shadow_depth * shadow
-        patch[:] = patch * (1.0 - silhouette) + style.swimmer * silhouette
-    if style.vignetting or style.gradient or style.shadow_band[0]:
-        image *= illumination(
-            layout.height_px, layout.width_px, style.vignetting, style.gradient, style.shadow_band
-        )
-    if style.blur_sigma_px > 0:
-        image = np.asarray(cv2.GaussianBlur(image, (0, 0), style.blur_sigma_px), np.float32)
+        change = patch * (1.0 - silhouette) + style.swimmer * silhouette - unlit
+        if shared.light is not None:
+            change *= shared.light[rows, columns]
+        _add_blurred(image, change, rows.start, columns.start, style.blur_sigma_px)
     if style.noise_sigma > 0:
         # OpenCV's generator is per thread; seeding it from `rng` keeps frames reproducible.
         noise = np.empty_like(image)
         cv2.setRNGSeed(int(rng.integers(2**31)))
         cv2.randn(noise, np.zeros(1), np.full(1, style.noise_sigma))
         image += noise
-    result: NDArray[np.uint8] = np.clip(np.rint(image), 0, 255).astype(np.uint8)
+    np.clip(image, 0, 255, out=image)
+    result: NDArray[np.uint8] = np.rint(image, out=image).astype(np.uint8)
     return result
+
+
+def _add_blurred(
+    image: NDArray[np.float32], change: NDArray[np.float32], row: int, column: int, sigma: float
+) -> None:
+    """image += blur(change placed at (row, column)), computed in a window around it."""
+    reach = 2 * _reach_px(sigma)
+    height, width = change.shape
+    y0, y1 = _window(row, row + height, reach, image.shape[0])
+    x0, x1 = _window(column, column + width, reach, image.shape[1])
+    padded = np.zeros((y1 - y0, x1 - x0), np.float32)
+    padded[row - y0 : row - y0 + height, column - x0 : column - x0 + width] = change
+    image[y0:y1, x0:x1] += _blur(padded, sigma) if sigma > 0 else padded

@@ -1,12 +1,20 @@
 """The simulated camera against exact geometry: shapely's silhouettes of the twin's swimmer,
 mapped to pixels by the documented formula (`tests.silhouette`, not the renderer's code)."""
 
+import cv2
 import numpy as np
 import pytest
 
 from drivers.base import InstrumentDisconnectedError, InstrumentTimeoutError
 from simulators.camera import SimulatedCamera
-from simulators.renderer import RenderStyle, illumination, swimmer_outline
+from simulators.renderer import (
+    CameraLayout,
+    RenderStyle,
+    coverage,
+    illumination,
+    render,
+    swimmer_outline,
+)
 from simulators.twin.channel import Channel
 from simulators.twin.materials import fluid
 from simulators.twin.presets import printed_swimmer
@@ -122,3 +130,49 @@ def test_the_light_is_as_described():
     camera.open()
     image = camera.grab().image.astype(float)
     assert image[0, 0] == pytest.approx(235 * 0.8, abs=1)  # the scene, times the light
+
+
+def whole_image(outline, layout, style, channel_radius_m):
+    """The frame composed over the whole image, step by step as the renderer's docstring
+    describes it (no noise): walls and silhouette, the shadow, the light, the blur."""
+    image = np.full((layout.height_px, layout.width_px), style.background, np.float32)
+    for view in ("xy", "xz"):
+        region = layout.region(view)
+        patch = region.crop(image)
+        rows = np.arange(region.height)[:, None]  # pixel r spans r ± 0.5
+        middle = 0.5 * (region.height - 1)
+        radius_px = channel_radius_m / (layout.mm_per_px * 1e-3)
+        for centre in (middle - radius_px, middle + radius_px):  # each wall's covered fraction
+            top = np.maximum(rows - 0.5, centre - 0.5 * style.wall_width_px)
+            bottom = np.minimum(rows + 0.5, centre + 0.5 * style.wall_width_px)
+            patch -= (style.background - style.wall) * np.clip(bottom - top, 0, 1)
+        silhouette = np.zeros(patch.shape, np.float32)
+        drawn = coverage(outline, layout, view)
+        if drawn is not None:
+            h, w = drawn.coverage.shape
+            silhouette[drawn.row : drawn.row + h, drawn.column : drawn.column + w] = drawn.coverage
+        dx, dy = style.shadow_offset_px
+        moved = cv2.warpAffine(silhouette, np.float32([[1, 0, dx], [0, 1, dy]]), patch.shape[::-1])
+        patch -= style.shadow_depth * cv2.GaussianBlur(moved, (0, 0), 3.0)
+        patch[:] = patch * (1 - silhouette) + style.swimmer * silhouette
+    image *= illumination(
+        layout.height_px, layout.width_px, style.vignetting, style.gradient, style.shadow_band
+    )
+    return np.clip(np.rint(cv2.GaussianBlur(image, (0, 0), style.blur_sigma_px)), 0, 255)
+
+
+@pytest.mark.parametrize(("position", "axis", "angle"), POSES)
+def test_the_frame_changed_around_the_swimmer_is_the_whole_images(position, axis, angle):
+    """The renderer changes the shared scene only near the swimmer (its speed); the frame must
+    be the one composed over the whole image, to a grey level where float rounding tips it."""
+    style = RenderStyle(noise_sigma=0.0, blur_sigma_px=1.5, shadow_offset_px=(4.0, 6.0),
+                        shadow_depth=40.0, vignetting=0.18, gradient=0.1,
+                        shadow_band=(0.1, 300.0, 120.0))  # fmt: skip
+    config = TwinConfig(swimmer=printed_swimmer(), fluid=fluid("glycerol"))  # walls drawn only
+    twin = Twin(config, position_m=position, orientation=axis_angle_quaternion(axis, angle))
+    outline = swimmer_outline(config.swimmer, twin.state)
+    layout = CameraLayout()
+    fast = render(outline, layout, style, np.random.default_rng(0), 1.5e-3).astype(float)
+    slow = whole_image(outline, layout, style, 1.5e-3)
+    assert np.abs(fast - slow).max() <= 1
+    assert np.mean(fast != slow) < 1e-3
