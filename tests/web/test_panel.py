@@ -123,8 +123,12 @@ def test_an_operator_runs_the_whole_experiment_from_the_panel(panels, rig, api, 
     expect(report.get_by_test_id("report-windows").locator("tbody tr")).to_have_count(1)
     opened = page.request.get(rig + link.get_attribute("href"))
     assert opened.ok
-    assert "ACOUSTIC windows" in opened.text()  # its 1.5 s are too short for Δv: it says so
-    assert "shorter than" in opened.text()
+    assert "ACOUSTIC windows" in opened.text()
+    (window,) = api.get(f"/runs/{page.url.split('/')[-1]}/report").json()["acoustic_windows"]
+    # a window of 1.5–2.5 s (clicks take their time): Δv, or why not (too short for it)
+    assert window["delta_v_mm_s"] is not None or any(
+        "shorter than" in note for note in window["not_computed"]
+    )
     shoot(page, "16-run-report")
 
 
