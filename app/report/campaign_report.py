@@ -21,7 +21,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from app.report import html, plots
-from app.report.run_report import Progress, _quiet, write_run_report
+from app.report.run_report import Progress, no_progress, write_run_report
 from app.server.catalog import Catalog
 
 Z95 = 1.96  # a window's 95 % half-width over its standard error
@@ -53,8 +53,10 @@ def find_campaign(source: str, data_root: Path) -> tuple[dict[str, Any], list[Pa
 
 
 def write_campaign_report(
-    record: dict[str, Any], runs: list[Path], out: Path, progress: Progress = _quiet
+    record: dict[str, Any], runs: list[Path], out: Path, progress: Progress = no_progress
 ) -> dict[str, Any]:
+    """Each run's report in `out/RUN_ID/`, and the sweep's in `out`: report.json (returned),
+    force.png, delta_v.png and report.html."""
     out.mkdir(parents=True, exist_ok=True)
     missing: list[str] = []
     windows: list[dict[str, Any]] = []

@@ -15,7 +15,7 @@ from app.report.table import load_run
 Progress = Callable[[int, int, str], None]
 
 
-def _quiet(done: int, total: int, label: str) -> None:
+def no_progress(done: int, total: int, label: str) -> None:
     """No progress shown."""
 
 
@@ -24,7 +24,7 @@ def default_out(source: Path) -> Path:
 
 
 def write_run_report(
-    source: Path, out: Path | None = None, progress: Progress = _quiet
+    source: Path, out: Path | None = None, progress: Progress = no_progress
 ) -> dict[str, Any]:
     """Analyse the run at `source` (a run's directory or a table) and write its report; the
     report's numbers (report.json's content) are returned. ValueError: not a run."""
