@@ -20,7 +20,8 @@ depend on how much light there is. The background is the light beside the swimme
 column (`local_background`), not one grey for the region: under a microscope's uneven light
 (18 % vignetting, a 10 % gradient and a 10 % shadow band, noise, MJPG) the region's median
 grey and a difference of greys put x 0.045 mm RMS (0.063 max) off; this, 0.004 (0.015).
-On clean frames it is the silhouette's centroid to a few µm.
+On clean frames it is the silhouette's centroid to a few µm. Offline, `helixlab track` passes
+the light it learned from the whole video instead (`app.loop.background`).
 
 Coordinates (shared with `simulators.renderer`): column c is x = x_origin + c·s; row r of a
 region of height H is lateral = (r − (H − 1)/2)·s·sign, s in mm per pixel. A view that finds
