@@ -91,6 +91,17 @@ def rotational_mobility_rad_s_n_m(config: RigConfig) -> float:
     return float(swimmer_mobility(twin_config(config))[3, 3])
 
 
+def acoustic_chain(config: RigConfig) -> AcousticChain:
+    """The generator's output to the channel's pressure: the RF amplifier and the transducer."""
+    return AcousticChain(
+        rf_gain_db=config.rf_amplifier.gain_db,
+        rf_input_ohm=config.rf_amplifier.input_ohm,
+        rf_max_output_vpp=config.rf_amplifier.max_output_vpp,
+        pressure_pa_per_v=config.transducer.pressure_kpa_per_v * 1e3,
+        wave=config.transducer.wave,
+    )
+
+
 def coil_limits(config: RigConfig) -> CoilLimits:
     x, y, z = config.coils.axes
     gx, gy, gz = (pair.centre_gain_t_per_a for pair in _pairs(config))
@@ -364,13 +375,7 @@ def _transducer_feed(
     """Before each frame, give the twin what the simulated generator's output makes."""
     if generator is None:
         return None
-    chain = AcousticChain(
-        rf_gain_db=config.rf_amplifier.gain_db,
-        rf_input_ohm=config.rf_amplifier.input_ohm,
-        rf_max_output_vpp=config.rf_amplifier.max_output_vpp,
-        pressure_pa_per_v=config.transducer.pressure_kpa_per_v * 1e3,
-        wave=config.transducer.wave,
-    )
+    chain = acoustic_chain(config)
     previous: GeneratorOutput | None = None
 
     def feed(_: float) -> None:

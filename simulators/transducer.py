@@ -26,8 +26,21 @@ class AcousticChain:
     wave: Wave = "standing"
 
     def transducer_vpp(self, output: GeneratorOutput) -> float:
+        return self._amplified(output.vpp_into(self.rf_input_ohm))
+
+    def _amplified(self, input_vpp: float) -> float:
         gain = math.pow(10.0, self.rf_gain_db / 20.0)
-        return min(output.vpp_into(self.rf_input_ohm) * gain, self.rf_max_output_vpp)
+        return min(input_vpp * gain, self.rf_max_output_vpp)
+
+    def field_at(self, input_vpp: float, frequency_hz: float, burst: Burst | None) -> AcousticField:
+        """The field a sine of `input_vpp` at the RF amplifier's input makes (a burst's duty
+        counted as the time-averaged force counts it)."""
+        return AcousticField(
+            frequency_hz=frequency_hz,
+            pressure_amplitude_pa=self.pressure_pa_per_v * self._amplified(input_vpp),
+            wave=self.wave,
+            burst=burst,
+        )
 
     def field(self, output: GeneratorOutput) -> AcousticField | None:
         """The acoustic field this generator output makes, or None for silence."""
@@ -39,9 +52,4 @@ class AcousticChain:
             if not internal or math.isinf(output.burst_cycles):
                 return None
             burst = Burst(int(output.burst_cycles), 1.0 / output.burst_period_s)
-        return AcousticField(
-            frequency_hz=output.frequency_hz,
-            pressure_amplitude_pa=self.pressure_pa_per_v * self.transducer_vpp(output),
-            wave=self.wave,
-            burst=burst,
-        )
+        return self.field_at(output.vpp_into(self.rf_input_ohm), output.frequency_hz, burst)

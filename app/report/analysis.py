@@ -257,7 +257,7 @@ def _forces(
     if config is None or acoustic is None:
         missing.append("force: the run's configuration is not in its header")
         return out
-    out["pressure_kpa"] = force.pressure_pa(config, acoustic) * 1e-3
+    out["pressure_kpa"] = force.acoustic_field(config, acoustic).pressure_amplitude_pa * 1e-3
     resistance = force.axial_resistance_n_s_m(config)
     if delta is not None:
         out["force_measured_n"] = delta[0] * 1e-3 * resistance

@@ -3,10 +3,11 @@
 Measured: the field holds the swimmer's rotation rate, so an added axial force F changes its
 velocity by Δv = F / R_xx, R the translational block of the twin's resistance matrix (with the
 rotation held, not free: 3 % apart for the printed swimmer). Predicted: the twin's chain of
-spheres in the configured wave, pressure (generator → RF gain → transducer's kPa per volt) and
-burst duty, at the swimmer's positions in the window. The camera sees the silhouette's
-centroid, not the centre of mass: their offset along the axis is measured on the twin's own
-rendering of the configured swimmer, head up, averaged over its turn.
+spheres in the field the configured chain makes (generator → RF gain → transducer's kPa per
+volt, the wave, the burst's duty: `app.rig.acoustic_chain`, as the simulated rig has it), at
+the swimmer's positions in the window. The camera sees the silhouette's centroid, not the
+centre of mass: their offset along the axis is measured on the twin's own rendering of the
+configured swimmer, head up, averaged over its turn.
 """
 
 from __future__ import annotations
@@ -18,9 +19,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.config import AcousticConfig, RigConfig
-from app.loop.commands import generator_settings
 from app.loop.vision import estimate
-from app.rig import camera_layout, generator_limits, twin_config, vision_settings
+from app.rig import acoustic_chain, camera_layout, twin_config, vision_settings
 from simulators.camera import SimulatedCamera
 from simulators.renderer import RenderStyle
 from simulators.twin.acoustics import AcousticField, Burst
@@ -36,12 +36,11 @@ def axial_resistance_n_s_m(config: RigConfig) -> float:
     return float(1.0 / np.linalg.inv(resistance[:3, :3])[0, 0])
 
 
-def pressure_pa(config: RigConfig, acoustic: AcousticConfig) -> float:
-    """The transducer's pressure amplitude for this generator setting (the RF amplifier
-    saturating where it does)."""
-    drive = generator_limits(config).drive(generator_settings(acoustic))
-    volts = min(drive.transducer_vpp, config.rf_amplifier.max_output_vpp)
-    return volts * config.transducer.pressure_kpa_per_v * 1e3
+def acoustic_field(config: RigConfig, acoustic: AcousticConfig) -> AcousticField:
+    """The field this generator setting makes in the configured rig (the chain the simulated
+    rig uses: the RF amplifier saturating where it does, the transducer's kPa per volt)."""
+    burst = None if acoustic.burst is None else Burst(acoustic.burst.cycles, acoustic.burst.rate_hz)
+    return acoustic_chain(config).field_at(acoustic.amplitude_vpp, acoustic.frequency_hz, burst)
 
 
 @lru_cache(maxsize=8)
@@ -73,12 +72,7 @@ def predicted_force_n(
 ) -> float:
     """The chain-of-spheres axial force, time-averaged over the burst, at each seen position
     (the silhouette's centroid) of the window, averaged."""
-    burst = None if acoustic.burst is None else Burst(acoustic.burst.cycles, acoustic.burst.rate_hz)
-    field = AcousticField(
-        acoustic.frequency_hz, pressure_pa(config, acoustic), config.transducer.wave, burst
-    )
-    twin = Twin(twin_config(config))
-    load = twin.acoustic_load(field)
+    load = Twin(twin_config(config)).acoustic_load(acoustic_field(config, acoustic))
     com_x_m = (centroid_x_mm[np.isfinite(centroid_x_mm)] - visible_offset_mm(config)) * MM
     if not len(com_x_m):
         raise ValueError("no tracked position in the window")

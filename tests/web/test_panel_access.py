@@ -112,7 +112,9 @@ def test_a_read_only_server_says_so_and_why_and_refuses_to_queue(panels, tmp_pat
         form = page.get_by_test_id("campaign-submit")
         form.locator("textarea").fill("steps = [ { action = 'hover', duration_s = 1 } ]")
         form.get_by_role("button", name="Submit").click()
-        expect(page.get_by_test_id("notice").last).to_contain_text("make room and restart")
+        notice = page.get_by_test_id("notice").last
+        expect(notice).to_contain_text("make room and restart")
+        expect(notice).to_contain_text("The data disk is full")  # in words, not "Error 507"
         shoot(page, "14-read-only")
     finally:
         panels.close()

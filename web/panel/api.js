@@ -48,6 +48,7 @@ const STATUS_WORDS = {
   423: "Take the operator lock first",
   503: "An instrument failed",
   504: "The engine did not answer",
+  507: "The data disk is full",
 };
 
 /** A refusal in words: the API's own message, the limit (name, value, maximum) or the fields. */
