@@ -22,7 +22,13 @@ from drivers.base import (
     InstrumentError,
     InstrumentTimeoutError,
 )
-from simulators.renderer import CameraLayout, RenderStyle, render, swimmer_outline
+from simulators.renderer import (
+    CameraLayout,
+    RenderStyle,
+    SensorNoise,
+    render,
+    swimmer_outline,
+)
 from simulators.twin.twin import Twin
 
 
@@ -45,6 +51,7 @@ class SimulatedCamera:
         self.style = style or RenderStyle()
         self.fps = fps
         self._rng = np.random.default_rng(seed)
+        self._noise: SensorNoise | None = None  # drawn at the first frame
         self._before_frame = before_frame
         self._pace = pace
         self._number = -1
@@ -76,12 +83,16 @@ class SimulatedCamera:
             self._to_drop -= 1
         state = self.twin.state
         channel = self.twin.config.channel
+        if self._noise is None and self.style.noise_sigma > 0:
+            pixels = self.layout.width_px * self.layout.height_px
+            self._noise = SensorNoise(self.style.noise_sigma, pixels, self._rng)
         image = render(
             swimmer_outline(self.twin.config.swimmer, state),
             self.layout,
             self.style,
             self._rng,
             channel_radius_m=None if channel is None else channel.radius_m,
+            noise=self._noise,
         )
         return Frame(self._number, state.time_s, image)
 

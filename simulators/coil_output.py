@@ -184,7 +184,7 @@ class SimulatedCoilOutput:
                 self._sines.update(queued, t)  # in force now: history, never rewritten
         self._scheduled = [(t, w) for t, w in self._scheduled if now_s < t < at_s]
         self._scheduled.append((at_s, waveform))
-        timeline = copy.deepcopy(self._sines)
+        timeline = copy.copy(self._sines)  # `update` replaces its fields, never mutates them
         for t, queued in self._scheduled:
             timeline.update(queued, t)
         return timeline.carrier_rad(at_s)

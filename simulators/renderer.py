@@ -156,18 +156,20 @@ def _fixed(points_px: FloatArray) -> NDArray[np.int32]:
 
 
 def _inset_convex(points: FloatArray, distance: float) -> FloatArray:
-    """A convex polygon (counter-clockwise or not) with every edge moved inward."""
-    area2 = np.sum(
-        points[:, 0] * np.roll(points[:, 1], -1) - np.roll(points[:, 0], -1) * points[:, 1]
-    )
-    edges = np.roll(points, -1, axis=0) - points
+    """A convex polygon (counter-clockwise or not) with every edge moved inward: each vertex
+    is where its two edges' moved lines meet (Cramer's rule)."""
+    following = np.concatenate([points[1:], points[:1]])
+    edges = following - points
+    area2 = np.sum(points[:, 0] * following[:, 1] - following[:, 0] * points[:, 1])
     normals = np.column_stack([-edges[:, 1], edges[:, 0]]) * np.sign(area2)  # inward
-    normals /= np.linalg.norm(normals, axis=1)[:, None]
-    offsets = np.sum(normals * points, axis=1) + distance  # n · p = offset on each edge line
-    previous = np.roll(np.arange(len(points)), 1)
-    a = np.stack([normals[previous], normals], axis=1)
-    b = np.stack([offsets[previous], offsets], axis=1)
-    inset: FloatArray = np.linalg.solve(a, b[..., None])[..., 0]
+    normals /= np.hypot(normals[:, 0], normals[:, 1])[:, None]
+    offsets = np.einsum("ij,ij->i", normals, points) + distance  # n · p = offset on each edge line
+    n1, o1 = np.roll(normals, 1, axis=0), np.roll(offsets, 1)  # the edge before each vertex
+    n2, o2 = normals, offsets
+    det = n1[:, 0] * n2[:, 1] - n1[:, 1] * n2[:, 0]
+    inset: FloatArray = np.column_stack(
+        [(o1 * n2[:, 1] - o2 * n1[:, 1]) / det, (n1[:, 0] * o2 - n2[:, 0] * o1) / det]
+    )
     return inset
 
 
@@ -192,12 +194,11 @@ def _cylinder_outline_px(
     ends_m: FloatArray, radius_m: float, project: Callable[[FloatArray], FloatArray]
 ) -> FloatArray:
     """The projected cylinder: the convex hull of its two end circles, in region pixels."""
-    axis = ends_m[1] - ends_m[0]
-    axis /= np.linalg.norm(axis)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    u = np.cross(axis, helper)
+    ax, ay, az = (ends_m[1] - ends_m[0]) / np.linalg.norm(ends_m[1] - ends_m[0])
+    # u ⟂ the axis (its cross product with x, or with y when it is near x), v = axis × u
+    u = np.array([0.0, az, -ay]) if abs(ax) < 0.9 else np.array([-az, 0.0, ax])
     u /= np.linalg.norm(u)
-    v = np.cross(axis, u)
+    v = np.array([ay * u[2] - az * u[1], az * u[0] - ax * u[2], ax * u[1] - ay * u[0]])
     angles = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
     rim = radius_m * (np.outer(np.cos(angles), u) + np.outer(np.sin(angles), v))
     projected = project(np.concatenate([ends_m[0] + rim, ends_m[1] + rim]))
@@ -265,11 +266,13 @@ def _walls(region: Region, radius_px: float, width_px: float) -> FloatArray:
 @dataclass(frozen=True)
 class Scene:
     """The frame with nobody in it, which every frame shares: the background and the walls
-    (unlit), the light, and the lit scene blurred (noise comes on top, per frame)."""
+    (unlit), the light, the lit scene blurred, and that in grey levels (noise comes on top,
+    per frame)."""
 
     unlit: NDArray[np.float32]
     light: NDArray[np.float32] | None
     blurred: NDArray[np.float32]
+    grey: NDArray[np.uint8]
 
 
 @functools.lru_cache(maxsize=8)
@@ -288,9 +291,39 @@ def scene(layout: CameraLayout, style: RenderStyle, channel_radius_m: float | No
         )
     lit = unlit if light is None else unlit * light
     blurred = _blur(lit, style.blur_sigma_px)
-    for image in (unlit, blurred):
+    grey = _grey(blurred)
+    for image in (unlit, blurred, grey):
         image.setflags(write=False)
-    return Scene(unlit, light, blurred)
+    return Scene(unlit, light, blurred, grey)
+
+
+class SensorNoise:
+    """The sensor's noise: white and Gaussian, σ grey levels per pixel. Drawing a frame of it
+    per frame was the renderer's largest cost, so `frames` frames' worth is drawn once (from
+    the camera's generator) and each frame reads a frame's worth from a random offset in it.
+    Within a frame the noise is white; one pixel's noise in two frames is two different
+    draws unless their offsets coincide (one chance in the bank's length)."""
+
+    def __init__(self, sigma: float, pixels: int, rng: np.random.Generator, frames: int = 8):
+        self.pixels = pixels
+        self._bank = np.empty(pixels * frames, np.float32)
+        # OpenCV's generator (4× numpy's speed) is per thread; seeded from `rng`, reproducible
+        cv2.setRNGSeed(int(rng.integers(2**31)))
+        cv2.randn(self._bank, np.zeros(1), np.full(1, sigma))
+
+    def frame(self, shape: tuple[int, int], rng: np.random.Generator) -> NDArray[np.float32]:
+        if shape[0] * shape[1] != self.pixels:
+            raise ValueError(f"noise drawn for {self.pixels} pixels, asked for {shape}")
+        start = int(rng.integers(len(self._bank) - self.pixels + 1))
+        return self._bank[start : start + self.pixels].reshape(shape)
+
+
+def _grey(
+    values: NDArray[np.float32], noise: NDArray[np.float32] | None = None
+) -> NDArray[np.uint8]:
+    """Grey levels: rounded to the nearest (ties to even) and clipped to 0–255, in one pass."""
+    added = cv2.add(values, np.zeros_like(values) if noise is None else noise, dtype=cv2.CV_8U)
+    return np.asarray(added, np.uint8)
 
 
 def _blur(image: NDArray[np.float32], sigma_px: float) -> NDArray[np.float32]:
@@ -308,67 +341,115 @@ def _window(lo: int, hi: int, margin: int, size: int) -> tuple[int, int]:
     return max(0, lo - margin), min(size, hi + margin)
 
 
+@dataclass(frozen=True)
+class Change:
+    """What the swimmer changes in the blurred scene: `values` added from (row, column)."""
+
+    row: int
+    column: int
+    values: NDArray[np.float32]
+
+    def window(self) -> tuple[slice, slice]:
+        height, width = self.values.shape
+        return slice(self.row, self.row + height), slice(self.column, self.column + width)
+
+
 def render(
     outline: Outline,
     layout: CameraLayout,
     style: RenderStyle,
     rng: np.random.Generator,
     channel_radius_m: float | None = None,
+    noise: SensorNoise | None = None,
 ) -> NDArray[np.uint8]:
     """The frame: the shared scene, changed only around the swimmer. Blur and light are
     linear, so the swimmer's change (and its shadow's) is lit and blurred on its own, in a
     window twice the blur's reach around it, whose edges the blur then sees as the zeros they
-    are: the frame is the one a whole-image composition makes (to float rounding)."""
+    are: the frame is the one a whole-image composition makes (to float rounding). The
+    scene plus the noise becomes grey levels in one pass; each window is done again with its
+    change. `noise`: the camera's bank (one is drawn for this frame without it)."""
     shared = scene(layout, style, channel_radius_m)
-    image = shared.blurred.copy()
-    shadow_sigma_px = 3.0
-    for view in ("xy", "xz"):
-        region = layout.region(view)
-        drawn = coverage(outline, layout, view)
-        if drawn is None:
-            continue
-        height, width = drawn.coverage.shape
-        margin = 0
-        if style.shadow_depth > 0:
-            shift = max(abs(v) for v in style.shadow_offset_px)
-            margin = int(np.ceil(shift)) + 2 * _reach_px(shadow_sigma_px)
-        x0, x1 = _window(drawn.column, drawn.column + width, margin, region.width)
-        y0, y1 = _window(drawn.row, drawn.row + height, margin, region.height)
-        silhouette = np.zeros((y1 - y0, x1 - x0), np.float32)
-        top, left = drawn.row - y0, drawn.column - x0
-        silhouette[top : top + height, left : left + width] = drawn.coverage
-        rows, columns = slice(region.y + y0, region.y + y1), slice(region.x + x0, region.x + x1)
-        unlit = shared.unlit[rows, columns]
-        patch = unlit.copy()
-        if style.shadow_depth > 0:
-            dx, dy = style.shadow_offset_px
-            move = np.array([[1, 0, dx], [0, 1, dy]], dtype=np.float32)
-            size = (silhouette.shape[1], silhouette.shape[0])
-            shadow = cv2.GaussianBlur(cv2.warpAffine(silhouette, move, size), (0, 0), 3.0)
-            patch -= style.shadow_depth * shadow
-        change = patch * (1.0 - silhouette) + style.swimmer * silhouette - unlit
-        if shared.light is not None:
-            change *= shared.light[rows, columns]
-        _add_blurred(image, change, rows.start, columns.start, style.blur_sigma_px)
+    grain = None
     if style.noise_sigma > 0:
-        # OpenCV's generator is per thread; seeding it from `rng` keeps frames reproducible.
-        noise = np.empty_like(image)
-        cv2.setRNGSeed(int(rng.integers(2**31)))
-        cv2.randn(noise, np.zeros(1), np.full(1, style.noise_sigma))
-        image += noise
-    np.clip(image, 0, 255, out=image)
-    result: NDArray[np.uint8] = np.rint(image, out=image).astype(np.uint8)
-    return result
+        pixels = layout.height_px * layout.width_px
+        noise = noise or SensorNoise(style.noise_sigma, pixels, rng, frames=1)
+        grain = noise.frame(shared.blurred.shape, rng)
+    image = shared.grey.copy() if grain is None else _grey(shared.blurred, grain)
+    changes = [
+        c for view in ("xy", "xz") if (c := _change(outline, layout, style, channel_radius_m, view))
+    ]
+    for change in changes:
+        rows, columns = change.window()
+        values = shared.blurred[rows, columns] + change.values
+        for other in changes:  # the two views' windows meet only in layouts with close regions
+            if other is not change:
+                _add_overlap(values, change, other)
+        image[rows, columns] = _grey(values, None if grain is None else grain[rows, columns])
+    return image
 
 
-def _add_blurred(
-    image: NDArray[np.float32], change: NDArray[np.float32], row: int, column: int, sigma: float
-) -> None:
-    """image += blur(change placed at (row, column)), computed in a window around it."""
+def _change(
+    outline: Outline,
+    layout: CameraLayout,
+    style: RenderStyle,
+    channel_radius_m: float | None,
+    view: View,
+) -> Change | None:
+    """The swimmer's change to one view: its silhouette (and shadow) over the unlit scene,
+    lit, blurred, placed in the whole image; None when it is out of the view."""
+    shared = scene(layout, style, channel_radius_m)
+    region = layout.region(view)
+    drawn = coverage(outline, layout, view)
+    if drawn is None:
+        return None
+    height, width = drawn.coverage.shape
+    shadow_sigma_px = 3.0
+    margin = 0
+    if style.shadow_depth > 0:
+        shift = max(abs(v) for v in style.shadow_offset_px)
+        margin = int(np.ceil(shift)) + 2 * _reach_px(shadow_sigma_px)
+    x0, x1 = _window(drawn.column, drawn.column + width, margin, region.width)
+    y0, y1 = _window(drawn.row, drawn.row + height, margin, region.height)
+    silhouette = np.zeros((y1 - y0, x1 - x0), np.float32)
+    top, left = drawn.row - y0, drawn.column - x0
+    silhouette[top : top + height, left : left + width] = drawn.coverage
+    rows, columns = slice(region.y + y0, region.y + y1), slice(region.x + x0, region.x + x1)
+    unlit = shared.unlit[rows, columns]
+    patch = unlit.copy()
+    if style.shadow_depth > 0:
+        dx, dy = style.shadow_offset_px
+        move = np.array([[1, 0, dx], [0, 1, dy]], dtype=np.float32)
+        size = (silhouette.shape[1], silhouette.shape[0])
+        shadow = cv2.GaussianBlur(cv2.warpAffine(silhouette, move, size), (0, 0), shadow_sigma_px)
+        patch -= style.shadow_depth * shadow
+    change = patch * (1.0 - silhouette) + style.swimmer * silhouette - unlit
+    if shared.light is not None:
+        change *= shared.light[rows, columns]
+    return _blurred(change, rows.start, columns.start, style.blur_sigma_px, shared.unlit.shape)
+
+
+def _blurred(
+    change: NDArray[np.float32], row: int, column: int, sigma: float, shape: tuple[int, ...]
+) -> Change:
+    """blur(change placed at (row, column)) in an image of `shape`, computed in a window
+    around it wide enough that the blur sees zeros at its edges."""
     reach = 2 * _reach_px(sigma)
     height, width = change.shape
-    y0, y1 = _window(row, row + height, reach, image.shape[0])
-    x0, x1 = _window(column, column + width, reach, image.shape[1])
+    y0, y1 = _window(row, row + height, reach, shape[0])
+    x0, x1 = _window(column, column + width, reach, shape[1])
     padded = np.zeros((y1 - y0, x1 - x0), np.float32)
     padded[row - y0 : row - y0 + height, column - x0 : column - x0 + width] = change
-    image[y0:y1, x0:x1] += _blur(padded, sigma) if sigma > 0 else padded
+    return Change(y0, x0, _blur(padded, sigma) if sigma > 0 else padded)
+
+
+def _add_overlap(values: NDArray[np.float32], into: Change, other: Change) -> None:
+    """values (into's window) += the part of other's change inside that window."""
+    (rows, columns), (other_rows, other_columns) = into.window(), other.window()
+    top, bottom = max(rows.start, other_rows.start), min(rows.stop, other_rows.stop)
+    left, right = max(columns.start, other_columns.start), min(columns.stop, other_columns.stop)
+    if top < bottom and left < right:
+        values[
+            top - rows.start : bottom - rows.start, left - columns.start : right - columns.start
+        ] += other.values[
+            top - other.row : bottom - other.row, left - other.column : right - other.column
+        ]

@@ -50,6 +50,7 @@ from app.loop.control import (
 from app.loop.field import FieldCommand, FieldSynthesis, rotation_frequency_hz
 from app.loop.modes import Mode, TransitionRefusedError, next_mode
 from app.loop.telemetry import Event, Message, Snapshot, Vector
+from app.loop.tracking import Tracker
 from app.loop.vision import Estimate, VisionSettings, estimate
 from app.rig import Rig, field_synthesis, vision_settings
 from drivers.base import Frame, GeneratorSettings, InstrumentError
@@ -67,6 +68,7 @@ class Engine:
         self._config = config
         self._synthesis: FieldSynthesis = field_synthesis(config)
         self._vision = vision_settings(config)
+        self._tracker = Tracker(self._vision)
         self._period_s = 1.0 / config.camera.fps
         self._commands: queue.SimpleQueue[tuple[Command, Future[Any]]] = queue.SimpleQueue()
         self._subscribers: list[Callable[[Message], None]] = []
@@ -171,7 +173,7 @@ class Engine:
         self._latest = frame
         in_force = self._config  # what this step runs with (commands may change it below)
         try:
-            seen = estimate(frame, self._vision)
+            seen = self._tracker.estimate(frame)
         except Exception as error:  # commands still apply: STOP, ESTOP, RESET always work
             self._step_failed(error)
             self._apply_commands()
@@ -366,6 +368,7 @@ class Engine:
         steering_changed = (config.control, config.drive) != (old.control, old.drive)
         self._synthesis = field_synthesis(config)
         self._vision = vision_settings(config)
+        self._tracker = Tracker(self._vision)
         self._config = config
         if steering_changed:
             self._steering = self._new_steering()

@@ -268,6 +268,11 @@ def estimate(
     view's light without the swimmer, if known (`find_swimmer`)."""
     xy = find_swimmer(settings.xy.crop(frame.image), settings.pipeline, lights[0])
     xz = find_swimmer(settings.xz.crop(frame.image), settings.pipeline, lights[1])
+    return combine(frame, settings, xy, xz)
+
+
+def combine(frame: Frame, settings: VisionSettings, xy: Blob | None, xz: Blob | None) -> Estimate:
+    """The position the two views' blobs give, if both are there and agree on x."""
     s = settings.mm_per_px
     x_mm = y_mm = z_mm = disagreement = None
     if xy is not None and xz is not None:

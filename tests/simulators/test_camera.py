@@ -1,6 +1,8 @@
 """The simulated camera against exact geometry: shapely's silhouettes of the twin's swimmer,
 mapped to pixels by the documented formula (`tests.silhouette`, not the renderer's code)."""
 
+import itertools
+
 import cv2
 import numpy as np
 import pytest
@@ -176,3 +178,22 @@ def test_the_frame_changed_around_the_swimmer_is_the_whole_images(position, axis
     slow = whole_image(outline, layout, style, 1.5e-3)
     assert np.abs(fast - slow).max() <= 1
     assert np.mean(fast != slow) < 1e-3
+
+
+def test_sensor_noise_is_white_and_new_in_every_frame():
+    """The noise bank read at random offsets must still be what a sensor gives: σ grey levels
+    in each frame, no correlation between neighbouring pixels, and a pixel's noise in two
+    frames two independent draws (the difference of two frames: σ√2)."""
+    sigma = 3.0
+    style = RenderStyle(noise_sigma=sigma, blur_sigma_px=0.0)
+    twin = Twin(TwinConfig(swimmer=printed_swimmer(), fluid=fluid("glycerol")), seed=2)
+    camera = SimulatedCamera(twin, style=style, seed=5)
+    camera.open()
+    frames = [camera.grab().image[300:460].astype(float) for _ in range(12)]  # between the views
+    for image in frames:
+        noise = image - 235.0
+        assert noise.std() == pytest.approx(sigma, rel=0.05)
+        assert abs(np.corrcoef(noise[:, :-1].ravel(), noise[:, 1:].ravel())[0, 1]) < 0.02
+    for a, b in itertools.pairwise(frames):
+        assert (a - b).std() == pytest.approx(sigma * np.sqrt(2), rel=0.05)
+        assert abs(np.corrcoef((a - 235).ravel(), (b - 235).ravel())[0, 1]) < 0.02
