@@ -209,18 +209,19 @@ def test_a_vision_setting_is_proven_on_the_latest_frame_before_it_is_taken(engin
 
 
 def test_a_setting_that_breaks_the_next_steps_is_rolled_back_into_a_fault(engine, monkeypatch):
-    from app.loop import vision
+    from app.loop.tracking import Tracker
 
     engine.submit(Start())
     engine.step()
     proven_on = engine.frame + 1  # the next step's frame: the new setting is proven on it
+    tracked = Tracker.estimate
 
-    def estimate(frame, settings):  # the setting works on that frame, then breaks the pipeline
-        if settings.pipeline.smoothing_px == 1.0 and frame.number > proven_on:
+    def estimate(tracker, frame):  # the setting works on that frame, then breaks the pipeline
+        if tracker.settings.pipeline.smoothing_px == 1.0 and frame.number > proven_on:
             raise RuntimeError("the pipeline broke")
-        return vision.estimate(frame, settings)
+        return tracked(tracker, frame)
 
-    monkeypatch.setattr("app.loop.engine.estimate", estimate)
+    monkeypatch.setattr(Tracker, "estimate", estimate)
     good = engine.config.vision
     events = record(engine)
     taken = engine.submit(Configure(vision=good.model_copy(update={"smoothing_px": 1.0})))
