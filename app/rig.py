@@ -46,6 +46,18 @@ from simulators.twin.twin import Twin, TwinConfig, swimmer_mobility
 MM = 1e-3
 
 
+def simulated(config: RigConfig, seed: int | None) -> RigConfig:
+    """`config` with every instrument replaced by its twin."""
+    update: dict[str, Any] = {
+        "coils": config.coils.model_copy(update={"simulated": True}),
+        "generator": config.generator.model_copy(update={"simulated": True}),
+        "camera": config.camera.model_copy(update={"backend": "simulated"}),
+    }
+    if seed is not None:
+        update["seed"] = seed
+    return config.model_copy(update=update)
+
+
 def _pairs(config: RigConfig) -> tuple[HelmholtzPair, HelmholtzPair, HelmholtzPair]:
     x, y, z = config.coils.axes
     return (

@@ -18,10 +18,10 @@ from pathlib import Path
 from typing import Any
 
 from app.cli.output import ProgressBar, print_json
-from app.config import RigConfig, load_config
+from app.config import load_config
 from app.loop.clock import WallClock
 from app.loop.engine import Engine
-from app.rig import assemble
+from app.rig import assemble, simulated
 from app.server.campaigns.runner import CampaignRunner
 from app.server.campaigns.spec import load_campaign
 from app.server.client import Client
@@ -60,18 +60,6 @@ def register(commands: Any) -> None:
     submit.add_argument("--token", help="an operator token (if the server has tokens)")
     submit.add_argument("--wait", action="store_true", help="follow it to the end (progress bar)")
     submit.set_defaults(handler=submit_campaign)
-
-
-def simulated(config: RigConfig, seed: int | None) -> RigConfig:
-    """`config` with every instrument replaced by its twin."""
-    update: dict[str, Any] = {
-        "coils": config.coils.model_copy(update={"simulated": True}),
-        "generator": config.generator.model_copy(update={"simulated": True}),
-        "camera": config.camera.model_copy(update={"backend": "simulated"}),
-    }
-    if seed is not None:
-        update["seed"] = seed
-    return config.model_copy(update=update)
 
 
 def run(args: argparse.Namespace) -> int:
