@@ -88,8 +88,10 @@ def test_delta_v_force_and_the_v2_law_against_the_twins_truth(recorded):
             phase: mean_truth_velocity_mm_s(table, window[phase]["from_s"], window[phase]["to_s"])
             for phase in ("before", "during")
         }
+        # within its interval widened to ~99.9 % (×1.7): three 95 % intervals all hold the
+        # truth only 86 % of the time, whichever noise the camera draws
         assert window["delta_v_mm_s"] == pytest.approx(
-            truth["during"] - truth["before"], abs=window["delta_v_ci95_mm_s"]
+            truth["during"] - truth["before"], abs=1.7 * window["delta_v_ci95_mm_s"]
         )
         during = (table.time_s >= window["during"]["from_s"]) & (
             table.time_s <= window["during"]["to_s"]

@@ -190,6 +190,9 @@ def test_the_hover_calibration_over_http_proposes_records_and_waits_for_acceptan
     assert 1.6 <= proposal["f_hover_hz"] <= 2.4
     assert client.get("/api/v1/settings/coils").json()["f_hover_hz"] == 1.97  # only proposed
     (run_id,) = done["runs"]
+    # the recorder writes behind the engine (in virtual time, well behind): a run's files are
+    # whole once it has ended
+    wait_for(lambda: client.get(f"/api/v1/runs/{run_id}").json()["status"] != "running")
     events = client.get(f"/api/v1/runs/{run_id}/files/events.jsonl").text.splitlines()
     recorded = [e for e in map(json.loads, events) if e["kind"] == "calibration"]
     assert [e["proposal"] for e in recorded] == [proposal]
