@@ -329,6 +329,14 @@ class RigConfig(Model):
         return self
 
 
+def problems(error: ValidationError, whole: str = "") -> str:
+    """A validation error in one line: each field's dotted path and what is wrong with it
+    (`whole` names a problem with the thing itself)."""
+    return "; ".join(
+        f"{'.'.join(str(p) for p in e['loc']) or whole}: {e['msg']}" for e in error.errors()
+    )
+
+
 def load_config(path: Path | None = None) -> RigConfig:
     """The configuration in `path`, or the simulated rig's defaults without one."""
     if path is None:
@@ -342,7 +350,4 @@ def load_config(path: Path | None = None) -> RigConfig:
     try:
         return RigConfig.model_validate(data)
     except ValidationError as error:
-        problems = "; ".join(
-            f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in error.errors()
-        )
-        raise ValueError(f"{path}: {problems}") from None
+        raise ValueError(f"{path}: {problems(error, 'configuration')}") from None

@@ -68,6 +68,7 @@ class StepResult:
     frames: int = 0
     final_error_mm: float | None = None
     mean_axial_velocity_mm_s: float | None = None
+    mean_lateral_error_mm: float | None = None  # the path's mean distance from the target's axis
     sweep_value: Any = None
     repeat: int = 0
     detail: dict[str, Any] = field(default_factory=dict)
@@ -332,6 +333,7 @@ class CampaignRunner:
             errors = [s.error_mm for s in snapshots if s.error_mm is not None]
             if errors:
                 result.final_error_mm = float(np.linalg.norm(errors[-1]))
+                result.mean_lateral_error_mm = float(np.mean([math.hypot(*e[1:]) for e in errors]))
             result.mean_axial_velocity_mm_s = _axial_velocity_mm_s(snapshots)
         if outcome == "fault":
             result.detail["fault"] = self.engine.fault

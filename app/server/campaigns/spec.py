@@ -25,6 +25,7 @@ from app.config import (
     FieldMt,
     GeneratorVpp,
     RateHz,
+    problems,
 )
 
 MAX_PLANNED_STEPS = 10_000  # steps × repeats × sweep values
@@ -195,8 +196,4 @@ def parse_campaign(
     except RecursionError:
         raise ValueError(f"{source} nests too deeply to be a campaign") from None
     except ValidationError as error:
-        problems = "; ".join(
-            f"{'.'.join(str(p) for p in e['loc']) or 'campaign'}: {e['msg']}"
-            for e in error.errors()
-        )
-        raise ValueError(f"{source}: {problems}") from None
+        raise ValueError(f"{source}: {problems(error, 'campaign')}") from None
