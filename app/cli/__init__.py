@@ -21,6 +21,7 @@ from app.cli import (
     serve,
     sim_instrument,
     simulate,
+    sweep,
     track,
 )
 
@@ -41,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
         track,
         calibrate,
         report,
+        sweep,
         serve,
     ):
         module.register(commands)

@@ -1,0 +1,101 @@
+"""One point of a sweep, run where Dask puts it: the campaign in virtual time on a simulated rig
+built from the point's configuration, and its table rows (one per campaign step).
+
+Whatever goes wrong at a point (a configuration the limits refuse, an instrument fault, a bug)
+becomes that point's error row: a sweep never stops for one point. The rows hold only what the
+point's configuration and seed decide, never wall-clock times or where it ran, so the table is
+the same whichever worker ran which point.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+import traceback
+from dataclasses import dataclass
+from typing import Any
+
+from app.config import RigConfig
+from app.loop.engine import Engine
+from app.rig import assemble
+from app.server.campaigns.runner import CampaignRunner, StepResult
+from app.server.campaigns.spec import Campaign
+from app.sweep.design import Point
+
+STEP_COLUMNS = (
+    "step",
+    "action",
+    "outcome",
+    "duration_s",
+    "frames",
+    "final_error_mm",
+    "mean_axial_velocity_mm_s",
+    "mean_lateral_error_mm",
+    "sweep_value",
+    "repeat",
+    "detail",
+    "error",
+)
+
+
+@dataclass(frozen=True)
+class PointResult:
+    point_id: str
+    rows: list[dict[str, Any]]
+    error: str | None  # the point failed: its one row says why
+    wall_s: float  # what it cost (kept beside the table, not in it)
+
+
+def run_point(point: Point) -> PointResult:
+    started = time.perf_counter()
+    try:
+        config = RigConfig.model_validate(point.config)
+        campaign = Campaign.model_validate(point.campaign)
+        with assemble(config) as rig:  # no pace: virtual time, as fast as the CPU allows
+            results = CampaignRunner(Engine(rig)).run(campaign)
+        rows = [_row(point, result) for result in results]
+        return PointResult(point.point_id, rows, None, time.perf_counter() - started)
+    except Exception as error:  # the point's error is its result
+        return failed(point, error, time.perf_counter() - started)
+
+
+def failed(point: Point, error: BaseException, wall_s: float = 0.0) -> PointResult:
+    """The one row of a point that could not run, with the error's last frames."""
+    where = traceback.extract_tb(error.__traceback__)[-3:]
+    text = f"{type(error).__name__}: {error}"
+    if where:
+        text += (
+            " (at "
+            + " < ".join(f"{f.filename.rsplit('/', 1)[-1]}:{f.lineno}" for f in reversed(where))
+            + ")"
+        )
+    row = _identity(point) | dict.fromkeys(STEP_COLUMNS) | {"outcome": "error", "error": text}
+    return PointResult(point.point_id, [row], text, wall_s)
+
+
+def _identity(point: Point) -> dict[str, Any]:
+    return {"point": point.index, "point_id": point.point_id, "seed": point.seed} | {
+        name: _cell(value) for name, value in point.parameters.items()
+    }
+
+
+def _row(point: Point, result: StepResult) -> dict[str, Any]:
+    step = dataclasses.asdict(result)
+    row = _identity(point) | {
+        name: step.get(name) for name in STEP_COLUMNS if name not in ("step", "detail", "error")
+    }
+    row |= {
+        "step": result.index,
+        "sweep_value": _cell(result.sweep_value),
+        "detail": json.dumps(result.detail, sort_keys=True, default=str) if result.detail else None,
+        "error": None,
+    }
+    return {name: row[name] for name in (*_identity(point), *STEP_COLUMNS)}
+
+
+def _cell(value: Any) -> Any:
+    """Scalars as they are; anything else (a position, a list of rates) as JSON text."""
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    return json.dumps(value)
