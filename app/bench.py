@@ -16,6 +16,7 @@
 - the supervisor (`app.bench_supervisor`): kill -9 of the server, and SIGTERM, to both outputs
   safe.
 - reports (`app.bench_report`): `helixlab report` of a 10-minute run.
+- sweeps (`app.bench_sweep`): points per minute on Dask, 1 worker and 2.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from app import (
     bench_report,
     bench_server,
     bench_supervisor,
+    bench_sweep,
 )
 from simulators.twin.acoustics import AcousticField, Burst, attenuation_np_m
 from simulators.twin.chain import acoustic_load, helix_chain
@@ -155,4 +157,5 @@ def run_all(quick: bool = False) -> dict[str, Any]:
     results.update(bench_panel.panel_benchmarks(1.0 if quick else 10.0))
     results.update(bench_supervisor.supervisor_benchmarks(1 if quick else 5))
     results.update(bench_report.report_benchmarks(1.0 if quick else 10.0))
+    results.update(bench_sweep.sweep_benchmarks(1.0 if quick else 10.0))
     return results
