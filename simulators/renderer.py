@@ -173,21 +173,59 @@ def _inset_convex(points: FloatArray, distance: float) -> FloatArray:
     return inset
 
 
+JOINT_ARC_POINTS = 9  # a bend's outer arc (≤ 22.5° chords; 1–4° at the helix's usual bends)
+CAP_ARC_POINTS = 25  # an end's half disc (7.5° chords)
+
+
 def _draw_tube(canvas: NDArray[np.uint8], path_px: FloatArray, radius_px: float) -> None:
+    """The union of discs along the path. A point of it is nearest either to a segment's
+    inside (then it is in that segment's quadrilateral) or to a vertex, from beyond both its
+    segments: in the bend's outer wedge, or an end's half disc. So each segment is filled as
+    one convex polygon, its quadrilateral with the outer arc of the bend it starts at (their
+    hull: the rest of it lies within the radius of that vertex), and the two ends as half
+    discs; the arcs' vertices lie on the circle."""
     radius = radius_px - EDGE_SPREAD_PX  # OpenCV's fill covers every pixel an edge touches
-    p, q = path_px[:-1], path_px[1:]
-    d = q - p
-    length = np.hypot(d[:, 0], d[:, 1])
-    keep = length > 0
-    normal = np.column_stack([-d[keep, 1], d[keep, 0]]) / length[keep, None] * radius
-    quads = _fixed(
-        np.stack([p[keep] + normal, q[keep] + normal, q[keep] - normal, p[keep] - normal], axis=1)
+    moved = np.concatenate([[True], np.any(np.diff(path_px, axis=0) != 0.0, axis=1)])
+    path = path_px[moved]
+    if len(path) == 1:
+        cv2.fillConvexPoly(
+            canvas,
+            _fixed(_arc(path[0], 0.0, 2 * np.pi, CAP_ARC_POINTS * 2)),
+            255,
+            cv2.LINE_8,
+            SHIFT,
+        )
+        return
+    p, q = path[:-1], path[1:]
+    along = (q - p) / np.hypot(*(q - p).T)[:, None]
+    normal = np.column_stack([-along[:, 1], along[:, 0]])
+    # the signed turn at each segment's start (none at the first), and the outer side
+    previous = np.concatenate([along[:1], along[:-1]])
+    turn = np.arctan2(
+        previous[:, 0] * along[:, 1] - previous[:, 1] * along[:, 0],
+        np.sum(previous * along, axis=1),
     )
-    for quad in quads:
-        cv2.fillConvexPoly(canvas, quad, 255, cv2.LINE_8, SHIFT)
-    r = round(radius * SUPERSAMPLE * SUB)
-    for x, y in _fixed(path_px).tolist():
-        cv2.circle(canvas, (x, y), r, 255, -1, cv2.LINE_8, SHIFT)
+    side = np.where(turn > 0, -1.0, 1.0)[:, None]
+    start = np.arctan2(side[:, 0] * normal[:, 1], side[:, 0] * normal[:, 0])
+    fractions = np.linspace(0.0, 1.0, JOINT_ARC_POINTS)
+    angles = start[:, None] - turn[:, None] * fractions  # from the outer normal, back
+    arcs = p[:, None] + radius * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+    outer, inner = side * normal * radius, -side * normal * radius
+    corners = np.stack([p + inner, q + inner, q + outer], axis=1)  # then the arc from p + outer
+    for polygon in _fixed(np.concatenate([corners, arcs], axis=1)):
+        cv2.fillConvexPoly(canvas, polygon, 255, cv2.LINE_8, SHIFT)
+    for centre, facing in ((path[0], -along[0]), (path[-1], along[-1])):
+        middle = np.arctan2(facing[1], facing[0])
+        cap = _arc(centre, middle - 0.5 * np.pi, middle + 0.5 * np.pi, CAP_ARC_POINTS, radius)
+        cv2.fillConvexPoly(canvas, _fixed(cap), 255, cv2.LINE_8, SHIFT)
+
+
+def _arc(
+    centre: FloatArray, start: float, stop: float, points: int, radius: float = 1.0
+) -> FloatArray:
+    angles = np.linspace(start, stop, points)
+    arc: FloatArray = centre + radius * np.column_stack([np.cos(angles), np.sin(angles)])
+    return arc
 
 
 def _cylinder_outline_px(
