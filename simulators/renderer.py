@@ -7,10 +7,9 @@ mirror flips one axis), s being the scale in mm per pixel. The channel runs alon
 walls are dark lines at ±R.
 
 Silhouettes are exact: a tube of radius b around a curve projects to the curve's projection
-widened by b (the union of discs along it), drawn as one quadrilateral per segment and one disc
-per vertex; a cylinder projects to the convex hull of its two end circles. They are filled at
-4× and averaged down, so each pixel holds the fraction it covers (areas within 0.1 % of the
-exact ones); blur, a shadow and sensor noise are added on top.
+widened by b (the union of discs along it); a cylinder projects to the convex hull of its two
+end circles. Each pixel holds the fraction of its 4 × 4 sample points inside them
+(`simulators.silhouette`); blur, a shadow and sensor noise are added on top.
 """
 
 from __future__ import annotations
@@ -25,14 +24,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from drivers.base import Region
+from simulators import silhouette
 from simulators.twin.geometry import Swimmer
 from simulators.twin.twin import TwinState
 
 View = Literal["xy", "xz"]
-SHIFT = 4  # OpenCV's fixed-point drawing: coordinates in 1/16 px
-SUB = 1 << SHIFT
-SUPERSAMPLE = 4  # drawn at 4×, averaged down: each pixel's covered fraction to 1/16
-EDGE_SPREAD_PX = 0.5 / SUPERSAMPLE  # how far OpenCV's scan conversion spreads an edge
 FloatArray = NDArray[np.float64]
 
 
@@ -150,84 +146,6 @@ def illumination(
     return lit
 
 
-def _fixed(points_px: FloatArray) -> NDArray[np.int32]:
-    """Region pixels → OpenCV fixed point on the supersampled canvas."""
-    return np.round(((points_px + 0.5) * SUPERSAMPLE - 0.5) * SUB).astype(np.int32)
-
-
-def _inset_convex(points: FloatArray, distance: float) -> FloatArray:
-    """A convex polygon (counter-clockwise or not) with every edge moved inward: each vertex
-    is where its two edges' moved lines meet (Cramer's rule)."""
-    following = np.concatenate([points[1:], points[:1]])
-    edges = following - points
-    area2 = np.sum(points[:, 0] * following[:, 1] - following[:, 0] * points[:, 1])
-    normals = np.column_stack([-edges[:, 1], edges[:, 0]]) * np.sign(area2)  # inward
-    normals /= np.hypot(normals[:, 0], normals[:, 1])[:, None]
-    offsets = np.einsum("ij,ij->i", normals, points) + distance  # n · p = offset on each edge line
-    n1, o1 = np.roll(normals, 1, axis=0), np.roll(offsets, 1)  # the edge before each vertex
-    n2, o2 = normals, offsets
-    det = n1[:, 0] * n2[:, 1] - n1[:, 1] * n2[:, 0]
-    inset: FloatArray = np.column_stack(
-        [(o1 * n2[:, 1] - o2 * n1[:, 1]) / det, (n1[:, 0] * o2 - n2[:, 0] * o1) / det]
-    )
-    return inset
-
-
-JOINT_ARC_POINTS = 9  # a bend's outer arc (≤ 22.5° chords; 1–4° at the helix's usual bends)
-CAP_ARC_POINTS = 25  # an end's half disc (7.5° chords)
-
-
-def _draw_tube(canvas: NDArray[np.uint8], path_px: FloatArray, radius_px: float) -> None:
-    """The union of discs along the path. A point of it is nearest either to a segment's
-    inside (then it is in that segment's quadrilateral) or to a vertex, from beyond both its
-    segments: in the bend's outer wedge, or an end's half disc. So each segment is filled as
-    one convex polygon, its quadrilateral with the outer arc of the bend it starts at (their
-    hull: the rest of it lies within the radius of that vertex), and the two ends as half
-    discs; the arcs' vertices lie on the circle."""
-    radius = radius_px - EDGE_SPREAD_PX  # OpenCV's fill covers every pixel an edge touches
-    moved = np.concatenate([[True], np.any(np.diff(path_px, axis=0) != 0.0, axis=1)])
-    path = path_px[moved]
-    if len(path) == 1:
-        cv2.fillConvexPoly(
-            canvas,
-            _fixed(_arc(path[0], 0.0, 2 * np.pi, CAP_ARC_POINTS * 2)),
-            255,
-            cv2.LINE_8,
-            SHIFT,
-        )
-        return
-    p, q = path[:-1], path[1:]
-    along = (q - p) / np.hypot(*(q - p).T)[:, None]
-    normal = np.column_stack([-along[:, 1], along[:, 0]])
-    # the signed turn at each segment's start (none at the first), and the outer side
-    previous = np.concatenate([along[:1], along[:-1]])
-    turn = np.arctan2(
-        previous[:, 0] * along[:, 1] - previous[:, 1] * along[:, 0],
-        np.sum(previous * along, axis=1),
-    )
-    side = np.where(turn > 0, -1.0, 1.0)[:, None]
-    start = np.arctan2(side[:, 0] * normal[:, 1], side[:, 0] * normal[:, 0])
-    fractions = np.linspace(0.0, 1.0, JOINT_ARC_POINTS)
-    angles = start[:, None] - turn[:, None] * fractions  # from the outer normal, back
-    arcs = p[:, None] + radius * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
-    outer, inner = side * normal * radius, -side * normal * radius
-    corners = np.stack([p + inner, q + inner, q + outer], axis=1)  # then the arc from p + outer
-    for polygon in _fixed(np.concatenate([corners, arcs], axis=1)):
-        cv2.fillConvexPoly(canvas, polygon, 255, cv2.LINE_8, SHIFT)
-    for centre, facing in ((path[0], -along[0]), (path[-1], along[-1])):
-        middle = np.arctan2(facing[1], facing[0])
-        cap = _arc(centre, middle - 0.5 * np.pi, middle + 0.5 * np.pi, CAP_ARC_POINTS, radius)
-        cv2.fillConvexPoly(canvas, _fixed(cap), 255, cv2.LINE_8, SHIFT)
-
-
-def _arc(
-    centre: FloatArray, start: float, stop: float, points: int, radius: float = 1.0
-) -> FloatArray:
-    angles = np.linspace(start, stop, points)
-    arc: FloatArray = centre + radius * np.column_stack([np.cos(angles), np.sin(angles)])
-    return arc
-
-
 def _cylinder_outline_px(
     ends_m: FloatArray, radius_m: float, project: Callable[[FloatArray], FloatArray]
 ) -> FloatArray:
@@ -269,7 +187,7 @@ def coverage(outline: Outline, layout: CameraLayout, view: View) -> Drawn | None
     head = None
     if outline.head_ends_m is not None:
         head = _cylinder_outline_px(outline.head_ends_m, outline.head_radius_m, project)
-    # Draw only the swimmer's bounding box (with a margin), at 4×.
+    # Sample only the swimmer's bounding box (with a margin).
     extent = path if head is None else np.concatenate([path, head])
     lo = np.floor(extent.min(axis=0) - tube_radius - 2).astype(int)
     hi = np.ceil(extent.max(axis=0) + tube_radius + 2).astype(int)
@@ -278,13 +196,9 @@ def coverage(outline: Outline, layout: CameraLayout, view: View) -> Drawn | None
     if np.any(hi <= lo):
         return None
     box = hi - lo
-    canvas = np.zeros((box[1] * SUPERSAMPLE, box[0] * SUPERSAMPLE), np.uint8)
-    _draw_tube(canvas, path - lo, tube_radius)
-    if head is not None:
-        quad = _fixed(_inset_convex(head - lo, EDGE_SPREAD_PX))
-        cv2.fillConvexPoly(canvas, quad, 255, cv2.LINE_8, SHIFT)
-    small = cv2.resize(canvas, (int(box[0]), int(box[1])), interpolation=cv2.INTER_AREA)
-    return Drawn(int(lo[0]), int(lo[1]), small.astype(np.float32) / np.float32(255.0))
+    head_px = np.empty((0, 2)) if head is None else head - lo
+    values = silhouette.coverage(path - lo, tube_radius, head_px, int(box[0]), int(box[1]))
+    return Drawn(int(lo[0]), int(lo[1]), values)
 
 
 def _walls(region: Region, radius_px: float, width_px: float) -> FloatArray:

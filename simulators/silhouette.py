@@ -1,0 +1,122 @@
+"""The swimmer's silhouette sampled exactly: which of each pixel's 4 × 4 sample points (the
+centres of a 4×-finer grid) lie in the tube around the tail's centreline or in the head's
+outline, row by row of samples.
+
+A tube of radius b around a polyline is the union of its segments' capsules (the points
+within b of a segment), and a capsule meets a row in one interval: the hull of where the row
+crosses its two end discs and its band. The head is a convex polygon, met in one interval too.
+Each sample is then in or out by the geometry itself, with no edge rule to correct for, and
+a pixel's value is the fraction of its samples inside. The frame's other layers (light, blur,
+noise) are `simulators.renderer`'s.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from simulators.twin.jit import inline_kernel, kernel
+
+FloatArray = NDArray[np.float64]
+SAMPLES = 4  # per pixel side: 16 a pixel, its covered fraction to 1/16
+
+
+@inline_kernel
+def _fill_row(mask: NDArray[np.uint8], row: int, lo: float, hi: float) -> None:
+    """Set the samples of `row` whose centres lie in [lo, hi] (pixel coordinates)."""
+    first = max(0, math.ceil((lo + 0.5) * SAMPLES - 0.5))
+    last = min(mask.shape[1] - 1, math.floor((hi + 0.5) * SAMPLES - 0.5))
+    if first <= last:
+        mask[row, first : last + 1] = 1
+
+
+@inline_kernel
+def _sample_rows(low: float, high: float, rows: int) -> tuple[int, int]:
+    """The sample rows whose centres lie in [low, high] (pixel coordinates)."""
+    first = max(0, math.ceil((low + 0.5) * SAMPLES - 0.5))
+    last = min(rows - 1, math.floor((high + 0.5) * SAMPLES - 0.5))
+    return first, last
+
+
+@inline_kernel
+def _capsule(mask: NDArray[np.uint8], px: float, py: float, qx: float, qy: float, r: float) -> None:
+    dx, dy = qx - px, qy - py
+    length = math.sqrt(dx * dx + dy * dy)
+    ux, uy = (dx / length, dy / length) if length > 0.0 else (1.0, 0.0)
+    first, last = _sample_rows(min(py, qy) - r, max(py, qy) + r, mask.shape[0])
+    for row in range(first, last + 1):
+        y = (row + 0.5) / SAMPLES - 0.5
+        lo, hi = math.inf, -math.inf
+        h = r * r - (y - py) * (y - py)  # the end discs
+        if h >= 0.0:
+            lo, hi = px - math.sqrt(h), px + math.sqrt(h)
+        h = r * r - (y - qy) * (y - qy)
+        if h >= 0.0:
+            lo, hi = min(lo, qx - math.sqrt(h)), max(hi, qx + math.sqrt(h))
+        if length > 0.0:  # the band: 0 ≤ (X − p)·u ≤ length and |(X − p)·n| ≤ r, n = (−uy, ux)
+            yy = y - py
+            a, b = -math.inf, math.inf
+            if abs(ux) > 1e-12:
+                t0, t1 = -yy * uy / ux, (length - yy * uy) / ux
+                a, b = max(a, min(t0, t1)), min(b, max(t0, t1))
+            elif not 0.0 <= yy * uy <= length:
+                a, b = math.inf, -math.inf
+            if abs(uy) > 1e-12:
+                s0, s1 = (yy * ux + r) / uy, (yy * ux - r) / uy
+                a, b = max(a, min(s0, s1)), min(b, max(s0, s1))
+            elif abs(yy * ux) > r:
+                a, b = math.inf, -math.inf
+            if a <= b:
+                lo, hi = min(lo, px + a), max(hi, px + b)
+        if lo <= hi:
+            _fill_row(mask, row, lo, hi)
+
+
+@kernel
+def _convex(mask: NDArray[np.uint8], polygon: FloatArray) -> None:
+    """A convex polygon (vertices in order): each row between its lowest and highest crossing."""
+    n = polygon.shape[0]
+    first, last = _sample_rows(polygon[:, 1].min(), polygon[:, 1].max(), mask.shape[0])
+    for row in range(first, last + 1):
+        y = (row + 0.5) / SAMPLES - 0.5
+        lo, hi = math.inf, -math.inf
+        for k in range(n):
+            ax, ay = polygon[k, 0], polygon[k, 1]
+            bx, by = polygon[(k + 1) % n, 0], polygon[(k + 1) % n, 1]
+            if min(ay, by) <= y <= max(ay, by):
+                x = ax if ay == by else ax + (y - ay) * (bx - ax) / (by - ay)
+                lo, hi = min(lo, x), max(hi, x)
+        if lo <= hi:
+            _fill_row(mask, row, lo, hi)
+
+
+@kernel
+def coverage(
+    path_px: FloatArray,
+    radius_px: float,
+    head_px: FloatArray,
+    width: int,
+    height: int,
+) -> NDArray[np.float32]:
+    """Each pixel's covered fraction, in a box of `width` × `height` pixels: the tube of
+    `radius_px` around `path_px` (n, 2) and the convex `head_px` (m, 2; m = 0: none), all in
+    the box's pixel coordinates (pixel centres at integers)."""
+    mask = np.zeros((height * SAMPLES, width * SAMPLES), np.uint8)
+    for k in range(max(1, path_px.shape[0] - 1)):  # one point: one disc
+        following = min(k + 1, path_px.shape[0] - 1)
+        px, py = path_px[k, 0], path_px[k, 1]
+        _capsule(mask, px, py, path_px[following, 0], path_px[following, 1], radius_px)
+    if head_px.shape[0] >= 3:
+        _convex(mask, head_px)
+    # a pixel's 4 samples in a row are one 32-bit word: their sum is its bytes' sum
+    words = mask.view(np.uint32)
+    fraction = np.empty((height, width), np.float32)
+    for row in range(height):
+        for column in range(width):
+            inside = 0
+            for sample_row in range(row * SAMPLES, (row + 1) * SAMPLES):
+                inside += (words[sample_row, column] * 0x01010101) >> 24 & 0xFF
+            fraction[row, column] = inside / (SAMPLES * SAMPLES)
+    return fraction
