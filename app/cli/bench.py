@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from app.bench import run_all
 from app.cli.output import print_json
 
 
@@ -18,5 +17,7 @@ def register(commands: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from app.bench import run_all  # every bench's imports: only for this command
+
     print_json(run_all(quick=args.quick))
     return 0

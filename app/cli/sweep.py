@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import Any
 
 from app.cli.output import ProgressBar, note, print_json
-from app.sweep.cluster import Progress, run_sweep
 from app.sweep.design import load_sweep, points
 from app.sweep.plots import plot
 from app.sweep.store import SweepStore, read_table
@@ -39,6 +38,8 @@ def register(commands: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from app.sweep.cluster import Progress, run_sweep  # Dask: only for this command
+
     if args.workers < 1:
         raise ValueError(f"--workers must be at least 1, got {args.workers}")
     spec = load_sweep(args.file)
