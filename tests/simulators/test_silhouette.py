@@ -1,0 +1,38 @@
+"""The silhouette sampler against closed-form areas: a disc, a capsule, a square on the pixel
+grid (which 4 × 4 sampling gets exactly), and a bent tube against shapely's exact buffer."""
+
+import math
+
+import numpy as np
+import pytest
+from shapely import LineString
+
+from simulators.silhouette import coverage
+
+NO_HEAD = np.empty((0, 2))
+
+
+def test_a_point_is_a_disc_and_a_segment_a_capsule():
+    disc = coverage(np.array([[20.0, 20.0]]), 8.0, NO_HEAD, 40, 40)  # 3200 samples inside
+    assert disc.sum() == pytest.approx(math.pi * 64, rel=5e-3)  # a lattice's count of a disc
+    capsule = coverage(np.array([[10.0, 20.0], [50.0, 23.0]]), 6.0, NO_HEAD, 70, 40)
+    assert capsule.sum() == pytest.approx(2 * 6 * math.hypot(40, 3) + math.pi * 36, rel=2e-3)
+
+
+def test_a_square_on_the_pixel_grid_covers_whole_pixels():
+    square = np.array([[1.5, 1.5], [9.5, 1.5], [9.5, 5.5], [1.5, 5.5]])  # pixel edges
+    values = coverage(np.array([[30.0, 30.0]]), 0.0, square, 40, 40)
+    np.testing.assert_array_equal(values[2:6, 2:10], 1.0)
+    assert values.sum() == 32.0
+
+
+def test_a_bent_tube_is_shapelys_buffer():
+    t = np.linspace(0, 3 * math.pi, 97)
+    path = np.column_stack([10 + 12 * t, 30 + 15 * np.sin(t)])
+    values = coverage(path, 3.2, NO_HEAD, 140, 60)
+    exact = LineString(path).buffer(3.2, 256)
+    assert values.sum() == pytest.approx(exact.area, rel=1e-3)
+    rows, columns = np.mgrid[0:60, 0:140]
+    centroid = [(columns * values).sum() / values.sum(), (rows * values).sum() / values.sum()]
+    # 4 × 4 samples a pixel: the centroid to a tenth of a pixel (3 µm in the lab's scale)
+    assert centroid == pytest.approx([exact.centroid.x, exact.centroid.y], abs=0.1)
