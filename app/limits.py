@@ -24,6 +24,8 @@ import numpy as np
 from drivers.base import TAU, CoilOutput, CoilWaveform, FunctionGenerator, GeneratorSettings
 
 FIELD_SAMPLES = 720  # per period, to find the largest |B| of a waveform
+_CARRIER = np.linspace(0.0, TAU, FIELD_SAMPLES, endpoint=False)[:, None]
+_SIN_CARRIER, _COS_CARRIER = np.sin(_CARRIER), np.cos(_CARRIER)
 
 
 class NonFiniteValueError(ValueError):
@@ -69,7 +71,10 @@ class CoilLimits:
 
     def check(self, waveform: CoilWaveform) -> None:
         for name, axis in zip("xyz", waveform.axes, strict=True):
-            _finite(f"{name} coil waveform", *astuple(axis))
+            _finite(
+                f"{name} coil waveform",
+                axis.amplitude_v, axis.frequency_hz, axis.phase_rad, axis.offset_v,
+            )  # fmt: skip
         for name, axis, gain, limit in zip(
             "xyz", waveform.axes, self.amplifier_a_per_v, self.current_limit_a, strict=True
         ):
@@ -100,10 +105,11 @@ class CoilLimits:
             # Mixed frequencies, or a 0 Hz "sine" held at whatever phase its carrier has:
             # the bound, every axis at its peak at once. (No sine at all: the offsets alone.)
             return float(np.linalg.norm(peaks))
-        carrier = np.linspace(0.0, TAU, FIELD_SAMPLES, endpoint=False)[:, None]
         volts = np.array([[a.amplitude_v, a.phase_rad, a.offset_v] for a in waveform.axes])
         gain = np.array(self.amplifier_a_per_v) * np.array(self.tesla_per_a)
-        field = gain * (volts[:, 0] * np.sin(carrier + volts[:, 1]) + volts[:, 2])
+        # sin(c + φ) = sin c cos φ + cos c sin φ, over the carrier's samples (made once)
+        sine = _SIN_CARRIER * np.cos(volts[:, 1]) + _COS_CARRIER * np.sin(volts[:, 1])
+        field = gain * (volts[:, 0] * sine + volts[:, 2])
         return float(np.linalg.norm(field, axis=1).max()) * (1.0 + 1e-4)
 
 

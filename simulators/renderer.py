@@ -34,32 +34,61 @@ FloatArray = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class Outline:
-    """The swimmer's shape in the lab frame: the tail's centreline and the head's axis."""
+    """The swimmer's shape in the lab frame: the tail's centreline, the head's axis and the rims
+    of its two end faces (the points whose projections' hull is the head's silhouette)."""
 
     centreline_m: FloatArray  # (n, 3)
     filament_radius_m: float
     head_ends_m: FloatArray | None  # (2, 3)
     head_radius_m: float
+    head_rims_m: FloatArray | None  # (2 × RIM_POINTS, 3)
+
+
+RIM_POINTS = 64  # per end face: the hull's edges within 0.12 % of the radius of the ellipses
 
 
 def swimmer_outline(swimmer: Swimmer, state: TwinState, points_per_turn: int = 32) -> Outline:
     """32 points per turn: chords within 0.5 % of the amplitude of the true helix."""
-    helix = swimmer.helix
-    n = max(8, round(points_per_turn * helix.turns)) + 1
-    body = helix.centreline_m(np.linspace(0.0, helix.phase_span_rad, n))
-    rotation, com = state.rotation, swimmer.centre_of_mass_m
+    centreline, ends, rims = _body_outline_m(swimmer, points_per_turn)
+    rotation = state.rotation
 
     def to_lab(points: FloatArray) -> FloatArray:
-        lab: FloatArray = state.position_m + (points - com) @ rotation.T
+        lab: FloatArray = state.position_m + points @ rotation.T
         return lab
 
-    head_ends = None
-    head_radius = 0.0
-    if swimmer.head is not None:
-        half = 0.5 * swimmer.head.length_m
-        head_ends = to_lab(swimmer.head_centre_m + np.array([[-half, 0, 0], [half, 0, 0]]))
-        head_radius = 0.5 * swimmer.head.diameter_m
-    return Outline(to_lab(body), helix.filament_radius_m, head_ends, head_radius)
+    head_radius = 0.0 if swimmer.head is None else 0.5 * swimmer.head.diameter_m
+    return Outline(
+        to_lab(centreline),
+        swimmer.helix.filament_radius_m,
+        None if ends is None else to_lab(ends),
+        head_radius,
+        None if rims is None else to_lab(rims),
+    )
+
+
+@functools.lru_cache(maxsize=16)
+def _body_outline_m(
+    swimmer: Swimmer, points_per_turn: int
+) -> tuple[FloatArray, FloatArray | None, FloatArray | None]:
+    """The outline in the body frame about the centre of mass, made once per swimmer: the
+    centreline, the head's two ends (along the body's x axis) and their rims."""
+    helix, com = swimmer.helix, swimmer.centre_of_mass_m
+    n = max(8, round(points_per_turn * helix.turns)) + 1
+    centreline = helix.centreline_m(np.linspace(0.0, helix.phase_span_rad, n)) - com
+    if swimmer.head is None:
+        return centreline, None, None
+    half = 0.5 * swimmer.head.length_m
+    ends = swimmer.head_centre_m + np.array([[-half, 0.0, 0.0], [half, 0.0, 0.0]]) - com
+    angles = np.linspace(0.0, 2 * np.pi, RIM_POINTS, endpoint=False)
+    rim = (
+        0.5
+        * swimmer.head.diameter_m
+        * np.column_stack([np.zeros_like(angles), np.cos(angles), np.sin(angles)])
+    )
+    rims = np.concatenate([ends[0] + rim, ends[1] + rim])
+    for array in (centreline, ends, rims):
+        array.setflags(write=False)
+    return centreline, ends, rims
 
 
 def _default_xy() -> Region:
@@ -146,19 +175,9 @@ def illumination(
     return lit
 
 
-def _cylinder_outline_px(
-    ends_m: FloatArray, radius_m: float, project: Callable[[FloatArray], FloatArray]
-) -> FloatArray:
-    """The projected cylinder: the convex hull of its two end circles, in region pixels."""
-    ax, ay, az = (ends_m[1] - ends_m[0]) / np.linalg.norm(ends_m[1] - ends_m[0])
-    # u ⟂ the axis (its cross product with x, or with y when it is near x), v = axis × u
-    u = np.array([0.0, az, -ay]) if abs(ax) < 0.9 else np.array([-az, 0.0, ax])
-    u /= np.linalg.norm(u)
-    v = np.array([ay * u[2] - az * u[1], az * u[0] - ax * u[2], ax * u[1] - ay * u[0]])
-    angles = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
-    rim = radius_m * (np.outer(np.cos(angles), u) + np.outer(np.sin(angles), v))
-    projected = project(np.concatenate([ends_m[0] + rim, ends_m[1] + rim]))
-    hull: FloatArray = cv2.convexHull(projected.astype(np.float32))[:, 0, :].astype(float)
+def _head_outline_px(rims_m: FloatArray, project: Callable[[FloatArray], FloatArray]) -> FloatArray:
+    """The projected head: the convex hull of its end faces' rims, in region pixels."""
+    hull: FloatArray = cv2.convexHull(project(rims_m).astype(np.float32))[:, 0, :].astype(float)
     return hull
 
 
@@ -185,8 +204,8 @@ def coverage(outline: Outline, layout: CameraLayout, view: View) -> Drawn | None
     path = project(outline.centreline_m)
     tube_radius = outline.filament_radius_m / scale_m
     head = None
-    if outline.head_ends_m is not None:
-        head = _cylinder_outline_px(outline.head_ends_m, outline.head_radius_m, project)
+    if outline.head_rims_m is not None:
+        head = _head_outline_px(outline.head_rims_m, project)
     # Sample only the swimmer's bounding box (with a margin).
     extent = path if head is None else np.concatenate([path, head])
     lo = np.floor(extent.min(axis=0) - tube_radius - 2).astype(int)

@@ -152,6 +152,12 @@ class Twin:
         swimmer = config.swimmer
         self._com_body = swimmer.centre_of_mass_m
         self.mobility: FloatArray = swimmer_mobility(config)
+        # √(2kT)·chol(M): what scales the Brownian kicks (none at 0 K)
+        self._brownian_factor: FloatArray = np.zeros((6, 6))
+        if config.temperature_k > 0:
+            kt_j = BOLTZMANN_J_K * config.temperature_k
+            cholesky = np.linalg.cholesky(self.mobility)
+            self._brownian_factor = np.asarray(math.sqrt(2.0 * kt_j) * cholesky, np.float64)
         self._acoustic_chains = [
             helix_chain(swimmer.helix, swimmer.tail_material, config.tail_spheres)
         ]
@@ -371,14 +377,9 @@ class Twin:
         rec_state = np.zeros((n_rec, 7))
         rec_velocity = np.zeros((n_rec, 6))
         rec_field = np.zeros((n_rec, 3))
+        noise = np.zeros((0, 6))
         if self.config.temperature_k > 0:
-            kt_j = BOLTZMANN_J_K * self.config.temperature_k
-            factor: FloatArray = np.asarray(
-                math.sqrt(2.0 * kt_j) * np.linalg.cholesky(self.mobility), dtype=np.float64
-            )
             noise = self._rng.standard_normal((n_steps, 6))
-        else:
-            factor, noise = np.zeros((6, 6)), np.zeros((0, 6))
         n_sub = substeps(self._model, h, self._field_bound_t(duration_s, n_steps))
         y, blocked = advance(
             self._model,
@@ -388,7 +389,7 @@ class Twin:
             n_steps,
             n_sub,
             self._waveform,
-            factor,
+            self._brownian_factor,
             noise,
             every,
             rec_time,
