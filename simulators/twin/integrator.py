@@ -156,8 +156,9 @@ def _flow_load_body(
 @kernel
 def velocities(
     model: KernelModel, time_s: float, y: FloatArray, waveform: FloatArray
-) -> FloatArray:
-    """Lab-frame (U, Ω) of the body in state y at time t."""
+) -> tuple[float, float, float, float, float, float]:
+    """Lab-frame (U, Ω) of the body in state y at time t, as six numbers (no allocation in
+    the integrator's innermost call)."""
     position = y[:3]
     rot = rotation_matrix(y[3:])
     fx, fy, fz = model.net_gravity_n[0], model.net_gravity_n[1], model.net_gravity_n[2]
@@ -200,31 +201,33 @@ def velocities(
         tx += cx
         ty += cy
         tz += cz
-    load = np.empty(6)
-    load[0], load[1], load[2] = to_body(rot, fx, fy, fz)
-    load[3], load[4], load[5] = to_body(rot, tx, ty, tz)
+    f0, f1, f2 = to_body(rot, fx, fy, fz)
+    t0, t1, t2 = to_body(rot, tx, ty, tz)
     if model.swirl_rad_s != 0.0 or model.poiseuille_max_m_s != 0.0:
-        flow = _flow_load_body(model, position, rot)
-        for i in range(6):
-            load[i] += flow[i]
-    v = np.zeros(6)
-    for i in range(6):
-        for j in range(6):
-            v[i] += model.mobility[i, j] * load[j]
-    out = np.empty(6)
-    out[0], out[1], out[2] = to_lab(rot, v[0], v[1], v[2])
-    out[3], out[4], out[5] = to_lab(rot, v[3], v[4], v[5])
-    return out
+        g0, g1, g2, c0, c1, c2 = _flow_load_body(model, position, rot)
+        f0, f1, f2, t0, t1, t2 = f0 + g0, f1 + g1, f2 + g2, t0 + c0, t1 + c1, t2 + c2
+    load = (f0, f1, f2, t0, t1, t2)
+    m = model.mobility
+    u0 = u1 = u2 = w0 = w1 = w2 = 0.0
+    for j in range(6):
+        u0 += m[0, j] * load[j]
+        u1 += m[1, j] * load[j]
+        u2 += m[2, j] * load[j]
+        w0 += m[3, j] * load[j]
+        w1 += m[4, j] * load[j]
+        w2 += m[5, j] * load[j]
+    ux, uy, uz = to_lab(rot, u0, u1, u2)
+    wx, wy, wz = to_lab(rot, w0, w1, w2)
+    return ux, uy, uz, wx, wy, wz
 
 
 @kernel
 def _derivative(
     model: KernelModel, time_s: float, y: FloatArray, waveform: FloatArray, out: FloatArray
 ) -> None:
-    v = velocities(model, time_s, y, waveform)
+    vx, vy, vz, ox, oy, oz = velocities(model, time_s, y, waveform)
     w, x, yy, z = y[3], y[4], y[5], y[6]
-    ox, oy, oz = v[3], v[4], v[5]
-    out[0], out[1], out[2] = v[0], v[1], v[2]
+    out[0], out[1], out[2] = vx, vy, vz
     out[3] = 0.5 * (-ox * x - oy * yy - oz * z)
     out[4] = 0.5 * (ox * w + oy * z - oz * yy)
     out[5] = 0.5 * (oy * w + oz * x - ox * z)
@@ -312,7 +315,9 @@ def _record(
 ) -> None:
     rec_time[k] = t
     rec_state[k] = y
-    rec_velocity[k] = velocities(model, t, y, waveform)
+    v = velocities(model, t, y, waveform)
+    for i in range(6):
+        rec_velocity[k, i] = v[i]
     rec_field[k, 0], rec_field[k, 1], rec_field[k, 2] = magnetic_field_t(model, y[:3], t, waveform)
 
 

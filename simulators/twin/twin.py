@@ -318,7 +318,7 @@ class Twin:
 
     def velocities(self) -> tuple[FloatArray, FloatArray]:
         """(U, Ω) in the lab frame now."""
-        v = velocities(self._model, self._time_s, self._y, self._waveform)
+        v = np.array(velocities(self._model, self._time_s, self._y, self._waveform))
         return v[:3], v[3:]
 
     # --- time ---------------------------------------------------------------------------
