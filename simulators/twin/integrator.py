@@ -363,14 +363,22 @@ def advance(
         for j in range(n_sub):
             _rk4(model, t + j * hs, y, hs, waveform, work)
         if noise.shape[0] > 0:
-            kick = brownian_factor @ noise[i]
-            rot = rotation_matrix(y[3:])
             root_h = math.sqrt(h)
-            dx, dy, dz = to_lab(rot, kick[0] * root_h, kick[1] * root_h, kick[2] * root_h)
+            k0 = k1 = k2 = k3 = k4 = k5 = 0.0  # the kick, brownian_factor @ noise[i] · √h
+            for j in range(6):
+                n = noise[i, j] * root_h
+                k0 += brownian_factor[0, j] * n
+                k1 += brownian_factor[1, j] * n
+                k2 += brownian_factor[2, j] * n
+                k3 += brownian_factor[3, j] * n
+                k4 += brownian_factor[4, j] * n
+                k5 += brownian_factor[5, j] * n
+            rot = rotation_matrix(y[3:])
+            dx, dy, dz = to_lab(rot, k0, k1, k2)
             y[0] += dx
             y[1] += dy
             y[2] += dz
-            rx, ry, rz = to_lab(rot, kick[3] * root_h, kick[4] * root_h, kick[5] * root_h)
+            rx, ry, rz = to_lab(rot, k3, k4, k5)
             _rotate_quaternion(y[3:], rx, ry, rz)
         if _may_touch(model, y[:3], rotation_matrix(y[3:])):
             position[:] = y[:3]
