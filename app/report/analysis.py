@@ -234,7 +234,10 @@ def _settling(
     trace = smoothed_velocity(table.time_s, table.position_mm[:, 0], rotation_hz)[on : off - reach]
     noise = float(np.nanstd(trace[middle - on :])) if off - reach > middle else 0.0
     tolerance = max(SETTLED_FRACTION * abs(change), NOISE_BAND * noise, late.ci95_mm_s)
-    away = np.flatnonzero(np.abs(trace - late.mean_mm_s) > tolerance)  # NaN compares False
+    # only before the late part: there the trace's own spread sets the band, and 3 of it are
+    # crossed by chance somewhere in a few dozen correlated samples one time in ten
+    early = trace[: middle - on]
+    away = np.flatnonzero(np.abs(early - late.mean_mm_s) > tolerance)  # NaN compares False
     first = 0 if not len(away) else int(away[-1]) + 1
     if on + first >= middle:
         return None, late  # it had not settled before the late part: the late part it is
