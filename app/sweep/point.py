@@ -70,11 +70,12 @@ def failed(point: Point, error: BaseException, wall_s: float = 0.0) -> PointResu
             + " < ".join(f"{f.filename.rsplit('/', 1)[-1]}:{f.lineno}" for f in reversed(where))
             + ")"
         )
-    row = _identity(point) | dict.fromkeys(STEP_COLUMNS) | {"outcome": "error", "error": text}
+    row = identity(point) | dict.fromkeys(STEP_COLUMNS) | {"outcome": "error", "error": text}
     return PointResult(point.point_id, [row], text, wall_s)
 
 
-def _identity(point: Point) -> dict[str, Any]:
+def identity(point: Point) -> dict[str, Any]:
+    """A row's first columns: which point of the design it belongs to."""
     return {"point": point.index, "point_id": point.point_id, "seed": point.seed} | {
         name: _cell(value) for name, value in point.parameters.items()
     }
@@ -82,7 +83,7 @@ def _identity(point: Point) -> dict[str, Any]:
 
 def _row(point: Point, result: StepResult) -> dict[str, Any]:
     step = dataclasses.asdict(result)
-    row = _identity(point) | {
+    row = identity(point) | {
         name: step.get(name) for name in STEP_COLUMNS if name not in ("step", "detail", "error")
     }
     row |= {
@@ -91,7 +92,7 @@ def _row(point: Point, result: StepResult) -> dict[str, Any]:
         "detail": json.dumps(result.detail, sort_keys=True, default=str) if result.detail else None,
         "error": None,
     }
-    return {name: row[name] for name in (*_identity(point), *STEP_COLUMNS)}
+    return {name: row[name] for name in (*identity(point), *STEP_COLUMNS)}
 
 
 def _cell(value: Any) -> Any:

@@ -21,7 +21,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from app.sweep.design import Point
-from app.sweep.point import PointResult
+from app.sweep.point import STEP_COLUMNS, PointResult, identity
 
 TABLE_EVERY_S = 2.0  # the table is rewritten at most this often while points arrive
 
@@ -72,8 +72,10 @@ class SweepStore:
         if not force and now - self._written_at < TABLE_EVERY_S:
             return
         self._written_at = now
+        # identity from the design as it is now: a point kept from an earlier run of an edited
+        # sweep has its place (and parameters' names) in this one
         rows = [
-            row
+            identity(point) | {name: row.get(name) for name in STEP_COLUMNS}
             for point in design
             if point.point_id in results
             for row in results[point.point_id].rows

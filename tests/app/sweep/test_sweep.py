@@ -102,6 +102,25 @@ def test_a_restarted_sweep_runs_only_what_did_not_finish(small, one_worker, tmp_
     assert (again.ran, again.skipped, again.failed) == (1, 4, 1)  # a failure is tried again
 
 
+def test_an_edited_sweep_reuses_its_points_in_their_new_places(one_worker, tmp_path):
+    store, _, _ = one_worker
+    before = {r["point_id"]: r for r in read_table(store.parquet_path) if r["step"] == 0}
+    reordered = design(**{"camera.noise_grey": [4.0, 2.0], "control.kp_per_mm": [1.0, 0.5]})
+    copy = SweepStore(tmp_path / "edited")
+    for path in store.points_directory.glob("*.json"):
+        (copy.points_directory / path.name).write_bytes(path.read_bytes())
+    outcome = run_sweep(reordered, copy, workers=1, dashboard=None)
+    assert (outcome.ran, outcome.skipped) == (0, 4)  # nothing to run: not even a cluster
+    rows = [r for r in read_table(copy.parquet_path) if r["step"] == 0]
+    assert [r["point_id"] for r in rows] == [p.point_id for p in reordered]
+    assert [r["point"] for r in rows] == [0, 1, 2, 3]  # their places in the edited sweep
+    for row in rows:
+        assert (
+            row["mean_axial_velocity_mm_s"] == before[row["point_id"]]["mean_axial_velocity_mm_s"]
+        )
+        assert row["camera.noise_grey"] == before[row["point_id"]]["camera.noise_grey"]
+
+
 def test_a_killed_workers_points_are_run_again(tmp_path):
     longer = {"steps": [*SHORT["steps"][:1], {"action": "hover", "duration_s": 20}]}
     sweep = design(longer, **{"control.kp_per_mm": [0.5, 0.75, 1.0, 1.25]})
