@@ -3,7 +3,8 @@ or a seeded random design), each point a virtual-time campaign on the simulated 
 task, on a LocalCluster of this machine (`--workers`) or an existing cluster (`--scheduler
 tcp://HOST:PORT`). Results go to OUT (default: FILE's name beside it, `.sweep`):
 sweep.parquet and sweep.csv (one row per point and campaign step), points/ (each finished
-point; a sweep run again skips them), and the file's plots. Prints a summary as JSON.
+point; a sweep run again skips them), the file's plots, and with `report = true` each point's
+campaign report in reports/. Prints a summary as JSON.
 """
 
 from __future__ import annotations
@@ -81,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
             "table": str(store.parquet_path),
             "csv": str(store.csv_path),
             "plots": plots,
+            "reports": str(out / "reports") if spec.report else None,
             "errors": {r.point_id: r.error for r in outcome.results.values() if r.error},
         }
     )

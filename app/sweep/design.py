@@ -72,6 +72,9 @@ class SweepSpec(Model):
     grid: dict[str, list[Any]] = Field(default_factory=dict)
     random: RandomDesign | None = None
     plots: list[PlotSpec] = Field(default_factory=list, max_length=20)
+    # each point's campaign recorded and reported as `helixlab report --campaign` does (in
+    # OUT/reports/POINT_ID/): slower, since the video is written too
+    report: bool = False
 
     @model_validator(mode="after")
     def _a_bounded_design(self) -> SweepSpec:
@@ -104,6 +107,7 @@ class Point:
     parameters: dict[str, Any]
     config: dict[str, Any]  # the whole rig configuration, simulated, seed set
     campaign: dict[str, Any]
+    report: bool = False  # record the campaign and report it
 
 
 def load_sweep(path: Path) -> SweepSpec:
@@ -159,20 +163,22 @@ def points(spec: SweepSpec) -> list[Point]:
             result.append(
                 Point(
                     index,
-                    point_id(config_data, campaign_data),
+                    point_id(config_data, campaign_data, spec.report),
                     seed,
                     parameters,
                     config_data,
                     campaign_data,
+                    spec.report,
                 )
             )
     return result
 
 
-def point_id(config: dict[str, Any], campaign: dict[str, Any]) -> str:
-    text = json.dumps(
-        {"config": config, "campaign": campaign, "table": TABLE_VERSION}, sort_keys=True
-    )
+def point_id(config: dict[str, Any], campaign: dict[str, Any], report: bool = False) -> str:
+    decides = {"config": config, "campaign": campaign, "table": TABLE_VERSION}
+    if report:  # a point run with its report is not done by a run without
+        decides["report"] = True
+    text = json.dumps(decides, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

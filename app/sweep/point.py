@@ -11,16 +11,20 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import tempfile
 import time
 import traceback
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from app.config import RigConfig
 from app.loop.engine import Engine
+from app.report.campaign_report import find_campaign, write_campaign_report
 from app.rig import assemble
 from app.server.campaigns.runner import CampaignRunner, StepResult
 from app.server.campaigns.spec import Campaign
+from app.server.recorded_campaign import recorded_campaign
 from app.sweep.design import Point
 
 STEP_COLUMNS = (
@@ -45,6 +49,7 @@ class PointResult:
     rows: list[dict[str, Any]]
     error: str | None  # the point failed: its one row says why
     wall_s: float  # what it cost (kept beside the table, not in it)
+    report: dict[str, bytes] = dataclasses.field(default_factory=dict)  # file → its contents
 
 
 def run_point(point: Point) -> PointResult:
@@ -52,12 +57,32 @@ def run_point(point: Point) -> PointResult:
     try:
         config = RigConfig.model_validate(point.config)
         campaign = Campaign.model_validate(point.campaign)
-        with assemble(config) as rig:  # no pace: virtual time, as fast as the CPU allows
-            results = CampaignRunner(Engine(rig)).run(campaign)
+        if point.report:
+            results, report = _reported(config, campaign)
+        else:
+            with assemble(config) as rig:  # no pace: virtual time, as fast as the CPU allows
+                results, report = CampaignRunner(Engine(rig)).run(campaign), {}
         rows = [_row(point, result) for result in results]
-        return PointResult(point.point_id, rows, None, time.perf_counter() - started)
+        return PointResult(point.point_id, rows, None, time.perf_counter() - started, report)
     except Exception as error:  # the point's error is its result
         return failed(point, error, time.perf_counter() - started)
+
+
+def _reported(config: RigConfig, campaign: Campaign) -> tuple[list[StepResult], dict[str, bytes]]:
+    """The campaign recorded where the worker is (a scratch directory) and reported there;
+    the report's files come back (they travel: the worker may be another machine)."""
+    with tempfile.TemporaryDirectory(prefix="helixlab-point-") as scratch:
+        root = Path(scratch)
+        with assemble(config) as rig:
+            engine = Engine(rig)
+            with recorded_campaign(root, config, engine, campaign) as finish:
+                results = CampaignRunner(engine).run(campaign)
+                finish(results)
+        record, runs = find_campaign(str(root), root)
+        out = root / "report"
+        write_campaign_report(record, runs, out)
+        files = {str(p.relative_to(out)): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    return results, files
 
 
 def failed(point: Point, error: BaseException, wall_s: float = 0.0) -> PointResult:

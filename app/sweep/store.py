@@ -4,6 +4,7 @@
   written atomically as it arrives. The id is the hash of what decides the result
   (`app.sweep.design`), so a restarted sweep skips every point that has a file without an
   error, and re-runs those that failed.
+- `reports/<point id>/`: a point's campaign report, when the sweep asks for them.
 - `sweep.parquet` and `sweep.csv`: the table, one row per point and campaign step, in the
   design's order (not the order points finished in), rewritten as points arrive.
 """
@@ -62,6 +63,11 @@ class SweepStore:
             "wall_s": result.wall_s,
             "rows": result.rows,
         }
+        report = self.directory / "reports" / result.point_id
+        for name, contents in result.report.items():  # before the record: it says "done"
+            path = report / name
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(contents)
         _write_atomically(self.points_directory / f"{result.point_id}.json", json.dumps(record))
 
     def write_table(

@@ -3,6 +3,7 @@ same table on 1 worker and on an existing cluster of 2, a failed point recorded 
 stopping the others, a restarted sweep running only what is not finished, and a killed
 worker's points run again."""
 
+import json
 import logging
 import os
 import signal
@@ -149,3 +150,33 @@ def test_a_killed_workers_points_are_run_again(tmp_path):
     assert (outcome.ran, outcome.failed) == (4, 0)
     rows = read_table(store.parquet_path)
     assert rows == [row for point in sweep for row in run_point(point).rows]
+
+
+def test_a_sweep_that_asks_for_reports_gets_each_points_campaign_report(tmp_path):
+    pushed = {
+        "steps": [
+            *SHORT["steps"],
+            {
+                "action": "acoustic",
+                "duration_s": 2,
+                "frequency_hz": 3.5e6,
+                "amplitude_vpp": 0.1,
+                "burst": {"cycles": 5, "rate_hz": 5000},  # the thesis' burst: within 125 mW
+            },
+        ]
+    }
+    spec = SweepSpec.model_validate({"campaign": pushed, "report": True, "seed": 5})
+    (point,) = points(spec)
+    assert point.point_id not in {p.point_id for p in design(pushed)}  # not the unreported one
+    result = run_point(point)  # as a worker runs it
+    assert result.error is None
+    assert [r["outcome"] for r in result.rows] == ["reached", "done", "done"]
+    store = SweepStore(tmp_path / "out")
+    store.save(point, result)
+    report = store.directory / "reports" / point.point_id
+    assert (report / "report.html").is_file()
+    summary = json.loads((report / "report.json").read_text())
+    (run,) = [p for p in report.iterdir() if p.is_dir()]
+    assert len(json.loads((run / "report.json").read_text())["acoustic_windows"]) == 1
+    assert len(summary["points"]) == 1  # the window, paired with the acoustic step
+    assert store.finished()[point.point_id].rows == result.rows
