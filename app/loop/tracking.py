@@ -2,7 +2,7 @@
 
 Between two frames the swimmer moves a few pixels (6 mm/s is 6 px at 30 fps), so the lab's
 pipeline (`app.loop.vision`) runs on a window around the box it was last found in, SEARCH_MARGIN_PX
-wider on every side, instead of on the whole region: a tenth of the pixels, the same answer.
+wider on every side, instead of on the whole region: an eighth of the pixels, the same answer.
 The window is the region to the pipeline, so a swimmer reaching the window's edge is cleared
 like one at the region's border; then, and whenever the window finds nothing, the whole
 region is searched. The margin holds the rows the darkness weight takes its light from and
@@ -17,7 +17,7 @@ import dataclasses
 from app.loop.vision import Blob, Estimate, FloatImage, VisionSettings, combine, find_swimmer
 from drivers.base import Frame, Region
 
-SEARCH_MARGIN_PX = 24  # > the light's 8 rows + Canny's 3 px + a frame's motion at 143 fps
+SEARCH_MARGIN_PX = 24  # > the light's 8 rows + Canny's 3 px + 6 px of motion (6 mm/s at 30 fps)
 
 
 class Tracker:
