@@ -89,9 +89,9 @@ class CoilLimits:
             )
 
     def peak_field_t(self, waveform: CoilWaveform) -> float:
-        """max over time of |B| at the centre. Sampled over one period when the sines share a
-        frequency (they then share a carrier; 1e-4 margin for the samples' spacing);
-        otherwise the bound √Σ(peak_k)², reached when every axis peaks at once."""
+        """max over time of |B| at the centre. When the sines share a frequency (they then share
+        a carrier): exact without DC offsets, else sampled over one period (1e-4 margin for the
+        samples' spacing); otherwise the bound √Σ(peak_k)², every axis at its peak at once."""
         peaks = np.array(
             [
                 a.peak_v * g * t
@@ -107,7 +107,13 @@ class CoilLimits:
             return float(np.linalg.norm(peaks))
         volts = np.array([[a.amplitude_v, a.phase_rad, a.offset_v] for a in waveform.axes])
         gain = np.array(self.amplifier_a_per_v) * np.array(self.tesla_per_a)
-        # sin(c + φ) = sin c cos φ + cos c sin φ, over the carrier's samples (made once)
+        if not volts[:, 2].any():
+            # B_k = b_k sin(c + φ_k): |B|² = Σ b_k² (1 − cos(2c + 2φ_k)) / 2, whose largest
+            # value is (Σ b_k² + |Σ b_k² e^{2iφ_k}|) / 2: exact, no samples
+            power = (gain * volts[:, 0]) ** 2
+            swing = abs(np.sum(power * np.exp(2j * volts[:, 1])))
+            return math.sqrt(0.5 * (power.sum() + swing))
+        # with DC offsets: sampled over the carrier (sin(c + φ) = sin c cos φ + cos c sin φ)
         sine = _SIN_CARRIER * np.cos(volts[:, 1]) + _COS_CARRIER * np.sin(volts[:, 1])
         field = gain * (volts[:, 0] * sine + volts[:, 2])
         return float(np.linalg.norm(field, axis=1).max()) * (1.0 + 1e-4)

@@ -92,6 +92,25 @@ def test_the_rotating_fields_magnitude_is_what_counts_not_the_sum_of_peaks():
         limits.check(in_phase)  # peaks together: 6.2 mT
 
 
+@given(
+    st.lists(st.floats(0.0, 3.0), min_size=3, max_size=3),
+    st.lists(st.floats(-7.0, 7.0), min_size=3, max_size=3),
+    st.lists(st.sampled_from([0.0, 0.0, 0.4, -0.7]), min_size=3, max_size=3),
+)
+def test_the_peak_field_is_the_largest_over_a_finely_sampled_period(amplitudes, phases, offsets):
+    """The guard's peak (exact without DC offsets, sampled with them) against 20 000 samples
+    of |B| over the carrier's period: never below it, and above it by its margin at most."""
+    limits = coil_limits(CONFIG)
+    waveform = CoilWaveform(
+        *(AxisSine(a, 10.0, p, o) for a, p, o in zip(amplitudes, phases, offsets, strict=True))
+    )
+    gain = np.array(limits.amplifier_a_per_v) * np.array(limits.tesla_per_a)
+    carrier = np.linspace(0.0, 2 * math.pi, 20_000, endpoint=False)[:, None]
+    field = gain * (np.array(amplitudes) * np.sin(carrier + phases) + offsets)
+    sampled = float(np.linalg.norm(field, axis=1).max())
+    assert sampled * (1 - 1e-9) <= limits.peak_field_t(waveform) <= sampled * (1 + 2e-4) + 1e-15
+
+
 @pytest.fixture(scope="module")
 def generator():
     instrument = SimulatedGenerator()
