@@ -116,7 +116,13 @@ def test_a_device_fault_stops_the_output_with_its_daqmx_code(coils, daqmx, fault
     assert [daqmx.output(c) for c in CHANNELS] == [0.0, 0.0, 0.0]
 
 
-def test_another_process_cannot_take_the_reserved_channels(coils, server):
+def test_another_process_cannot_take_the_reserved_channels(server):
+    """A second process's task on a channel the running coil task holds is refused -50103.
+    The coil task streams 0.25 s chunks here: the other process's start-up (a Python and
+    nidaqmx) must not starve the streamer into an underflow that would free the channels."""
+    factory, close_channel = grpc_task_factory(server.address)
+    coils = NidaqCoilOutput("Dev1", rate_hz=RATE_HZ, chunk_s=0.25, task_factory=factory)
+    coils.start()
     script = textwrap.dedent(
         f"""
         import nidaqmx
@@ -134,5 +140,10 @@ def test_another_process_cannot_take_the_reserved_channels(coils, server):
     done = subprocess.run(
         [sys.executable, "-c", script], capture_output=True, text=True, timeout=60
     )
+    try:
+        coils.check()  # still streaming: the channels were held throughout
+    finally:
+        coils.stop()
+        close_channel()
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == str(DAQmxErrors.PAL_RESOURCE_RESERVED.value)
