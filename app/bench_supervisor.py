@@ -71,10 +71,18 @@ def _server_pid(log_path: Path) -> int:
     return int(found[-1])
 
 
-def _time_to_safe_ms(boxes: OutputBoxes, pid: int, sent: signal.Signals) -> float:
+def _time_to_safe_ms(boxes: OutputBoxes, pid: int, sent: signal.Signals, log_path: Path) -> float:
     started = time.monotonic()
     os.kill(pid, sent)
-    _wait(lambda: boxes.safe, timeout_s=10, interval_s=0.001)
+    try:
+        _wait(lambda: boxes.safe, timeout_s=10, interval_s=0.001)
+    except RuntimeError:  # a safety failure, not a slow run: say what the processes said
+        log = log_path.read_text(errors="replace").splitlines()[-40:]
+        raise RuntimeError(
+            f"outputs not safe 10 s after {sent.name} (coils {boxes.coils_v}, generator on: "
+            f"{boxes.generator.output.output_on}, amplifiers enabled: "
+            f"{boxes.amplifiers_enabled}); the supervisor's log ends:\n" + "\n".join(log)
+        ) from None
     return (time.monotonic() - started) * 1e3
 
 
@@ -85,10 +93,11 @@ def supervisor_benchmarks(repeats: int) -> dict[str, Any]:
         with tempfile.TemporaryDirectory(prefix="helixlab-bench-supervisor-") as scratch:
             for _ in range(repeats):
                 supervisor, log_path = _in_acoustic(boxes, Path(scratch))
-                killed.append(_time_to_safe_ms(boxes, _server_pid(log_path), signal.SIGKILL))
+                server = _server_pid(log_path)
+                killed.append(_time_to_safe_ms(boxes, server, signal.SIGKILL, log_path))
                 supervisor.wait(timeout=30)
-                supervisor, _ = _in_acoustic(boxes, Path(scratch))
-                stopped.append(_time_to_safe_ms(boxes, supervisor.pid, signal.SIGTERM))
+                supervisor, log_path = _in_acoustic(boxes, Path(scratch))
+                stopped.append(_time_to_safe_ms(boxes, supervisor.pid, signal.SIGTERM, log_path))
                 supervisor.wait(timeout=30)
     finally:
         boxes.close()
