@@ -26,7 +26,7 @@ class Tracker:
     def __init__(self, settings: VisionSettings) -> None:
         self.settings = settings
         self._boxes: dict[str, tuple[int, int, int, int] | None] = {"xy": None, "xz": None}
-        self.whole_region_searches = 0  # how often the window was not enough (for tests, bench)
+        self.whole_region_searches = 0  # how often the window was not enough (tests read it)
 
     def estimate(
         self, frame: Frame, lights: tuple[FloatImage | None, FloatImage | None] = (None, None)

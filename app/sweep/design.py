@@ -85,7 +85,7 @@ class SweepSpec(Model):
         size *= (self.random.points if self.random else 1) * self.seeds
         if size > MAX_POINTS:
             raise ValueError(f"the design has {size} points to run; at most {MAX_POINTS}")
-        names = list(self.grid) + (list(self.random.ranges) if self.random else [])
+        names = self.parameters
         if len(set(names)) != len(names):
             raise ValueError("a parameter is both in the grid and in the random design")
         for name in names:
