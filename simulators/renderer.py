@@ -15,7 +15,6 @@ end circles. Each pixel holds the fraction of its 4 × 4 sample points inside th
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -175,12 +174,6 @@ def illumination(
     return lit
 
 
-def _head_outline_px(rims_m: FloatArray, project: Callable[[FloatArray], FloatArray]) -> FloatArray:
-    """The projected head: the convex hull of its end faces' rims, in region pixels."""
-    hull: FloatArray = cv2.convexHull(project(rims_m).astype(np.float32))[:, 0, :].astype(float)
-    return hull
-
-
 @dataclass(frozen=True)
 class Drawn:
     """The swimmer's silhouette in one region: its box there and each pixel's covered fraction."""
@@ -194,30 +187,22 @@ def coverage(outline: Outline, layout: CameraLayout, view: View) -> Drawn | None
     """Fraction of each pixel of the swimmer's box in the region that its silhouette covers
     (every pixel outside the box: none); None when it is out of the region's view."""
     region = layout.region(view)
-    scale_m = layout.mm_per_px * 1e-3
-    offset = np.array([region.x, region.y], dtype=float)
+    lateral_axis, sign = (1, layout.y_sign) if view == "xy" else (2, layout.z_sign)
+    column, row, values = silhouette.in_view(
+        outline.centreline_m,
+        _NO_RIMS if outline.head_rims_m is None else outline.head_rims_m,
+        outline.filament_radius_m,
+        lateral_axis,
+        sign,
+        layout.mm_per_px * 1e-3,
+        layout.x_origin_mm * 1e-3,
+        region.width,
+        region.height,
+    )
+    return Drawn(column, row, values) if values.size else None
 
-    def project(points_m: FloatArray) -> FloatArray:
-        projected: FloatArray = layout.to_pixels(points_m, view) - offset
-        return projected
 
-    path = project(outline.centreline_m)
-    tube_radius = outline.filament_radius_m / scale_m
-    head = None
-    if outline.head_rims_m is not None:
-        head = _head_outline_px(outline.head_rims_m, project)
-    # Sample only the swimmer's bounding box (with a margin).
-    extent = path if head is None else np.concatenate([path, head])
-    lo = np.floor(extent.min(axis=0) - tube_radius - 2).astype(int)
-    hi = np.ceil(extent.max(axis=0) + tube_radius + 2).astype(int)
-    lo = np.maximum(lo, 0)
-    hi = np.minimum(hi, [region.width, region.height])
-    if np.any(hi <= lo):
-        return None
-    box = hi - lo
-    head_px = np.empty((0, 2)) if head is None else head - lo
-    values = silhouette.coverage(path - lo, tube_radius, head_px, int(box[0]), int(box[1]))
-    return Drawn(int(lo[0]), int(lo[1]), values)
+_NO_RIMS = np.empty((0, 3))
 
 
 def _walls(region: Region, radius_px: float, width_px: float) -> FloatArray:
@@ -346,9 +331,7 @@ def render(
         noise = noise or SensorNoise(style.noise_sigma, pixels, rng, frames=1)
         grain = noise.frame(shared.blurred.shape, rng)
     image = shared.grey.copy() if grain is None else _grey(shared.blurred, grain)
-    changes = [
-        c for view in ("xy", "xz") if (c := _change(outline, layout, style, channel_radius_m, view))
-    ]
+    changes = [c for view in ("xy", "xz") if (c := _change(outline, layout, style, shared, view))]
     for change in changes:
         rows, columns = change.window()
         values = shared.blurred[rows, columns] + change.values
@@ -360,15 +343,12 @@ def render(
 
 
 def _change(
-    outline: Outline,
-    layout: CameraLayout,
-    style: RenderStyle,
-    channel_radius_m: float | None,
-    view: View,
+    outline: Outline, layout: CameraLayout, style: RenderStyle, shared: Scene, view: View
 ) -> Change | None:
     """The swimmer's change to one view: its silhouette (and shadow) over the unlit scene,
-    lit, blurred, placed in the whole image; None when it is out of the view."""
-    shared = scene(layout, style, channel_radius_m)
+    lit, blurred, placed in the whole image; None when it is out of the view. Where the
+    silhouette covers a fraction c of a pixel, the unlit pixel u becomes u + (swimmer − u)·c;
+    its shadow darkens what the silhouette leaves uncovered."""
     region = layout.region(view)
     drawn = coverage(outline, layout, view)
     if drawn is None:
@@ -379,38 +359,31 @@ def _change(
     if style.shadow_depth > 0:
         shift = max(abs(v) for v in style.shadow_offset_px)
         margin = int(np.ceil(shift)) + 2 * _reach_px(shadow_sigma_px)
-    x0, x1 = _window(drawn.column, drawn.column + width, margin, region.width)
-    y0, y1 = _window(drawn.row, drawn.row + height, margin, region.height)
-    silhouette = np.zeros((y1 - y0, x1 - x0), np.float32)
-    top, left = drawn.row - y0, drawn.column - x0
-    silhouette[top : top + height, left : left + width] = drawn.coverage
-    rows, columns = slice(region.y + y0, region.y + y1), slice(region.x + x0, region.x + x1)
-    unlit = shared.unlit[rows, columns]
-    patch = unlit.copy()
+    # the window the change is made in (the box and the shadow's margin, within the region),
+    # and around it the blur's reach (within the image), in image pixels
+    top, left = region.y + drawn.row, region.x + drawn.column  # the box, in the image
+    x0, x1 = _window(left, left + width, margin, region.x + region.width)
+    y0, y1 = _window(top, top + height, margin, region.y + region.height)
+    x0, y0 = max(x0, region.x), max(y0, region.y)
+    reach = 2 * _reach_px(style.blur_sigma_px)
+    px0, px1 = _window(x0, x1, reach, shared.unlit.shape[1])
+    py0, py1 = _window(y0, y1, reach, shared.unlit.shape[0])
+    padded = np.zeros((py1 - py0, px1 - px0), np.float32)
+    window = padded[y0 - py0 : y1 - py0, x0 - px0 : x1 - px0]
+    box = window[top - y0 : top - y0 + height, left - x0 : left - x0 + width]
+    unlit = shared.unlit[top : top + height, left : left + width]
+    np.multiply(style.swimmer - unlit, drawn.coverage, out=box)
     if style.shadow_depth > 0:
+        silhouette = np.zeros(window.shape, np.float32)
+        silhouette[top - y0 : top - y0 + height, left - x0 : left - x0 + width] = drawn.coverage
         dx, dy = style.shadow_offset_px
         move = np.array([[1, 0, dx], [0, 1, dy]], dtype=np.float32)
-        size = (silhouette.shape[1], silhouette.shape[0])
+        size = (x1 - x0, y1 - y0)
         shadow = cv2.GaussianBlur(cv2.warpAffine(silhouette, move, size), (0, 0), shadow_sigma_px)
-        patch -= style.shadow_depth * shadow
-    change = patch * (1.0 - silhouette) + style.swimmer * silhouette - unlit
+        window -= style.shadow_depth * shadow * (1.0 - silhouette)
     if shared.light is not None:
-        change *= shared.light[rows, columns]
-    return _blurred(change, rows.start, columns.start, style.blur_sigma_px, shared.unlit.shape)
-
-
-def _blurred(
-    change: NDArray[np.float32], row: int, column: int, sigma: float, shape: tuple[int, ...]
-) -> Change:
-    """blur(change placed at (row, column)) in an image of `shape`, computed in a window
-    around it wide enough that the blur sees zeros at its edges."""
-    reach = 2 * _reach_px(sigma)
-    height, width = change.shape
-    y0, y1 = _window(row, row + height, reach, shape[0])
-    x0, x1 = _window(column, column + width, reach, shape[1])
-    padded = np.zeros((y1 - y0, x1 - x0), np.float32)
-    padded[row - y0 : row - y0 + height, column - x0 : column - x0 + width] = change
-    return Change(y0, x0, _blur(padded, sigma) if sigma > 0 else padded)
+        window *= shared.light[y0:y1, x0:x1]
+    return Change(py0, px0, _blur(padded, style.blur_sigma_px))
 
 
 def _add_overlap(values: NDArray[np.float32], into: Change, other: Change) -> None:

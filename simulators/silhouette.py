@@ -7,7 +7,8 @@ within b of a segment), and a capsule meets a row in one interval: the hull of w
 crosses its two end discs and its band. The head is a convex polygon, met in one interval too.
 Each sample is then in or out by the geometry itself, with no edge rule to correct for, and
 a pixel's value is the fraction of its samples inside. The frame's other layers (light, blur,
-noise) are `simulators.renderer`'s.
+noise) are `simulators.renderer`'s; `in_view` does a view's projection and box here too,
+where the per-frame glue of a dozen small numpy calls cost as much as the sampling.
 """
 
 from __future__ import annotations
@@ -76,20 +77,25 @@ def _capsule(mask: NDArray[np.uint8], px: float, py: float, qx: float, qy: float
 
 @kernel
 def _convex(mask: NDArray[np.uint8], polygon: FloatArray) -> None:
-    """A convex polygon (vertices in order): each row between its lowest and highest crossing."""
+    """A convex polygon (vertices in order): each sample row between its lowest and highest
+    crossing, found edge by edge (each row meets two edges, so the work is the rows')."""
     n = polygon.shape[0]
     first, last = _sample_rows(polygon[:, 1].min(), polygon[:, 1].max(), mask.shape[0])
+    if first > last:
+        return
+    lo = np.full(last - first + 1, math.inf)
+    hi = np.full(last - first + 1, -math.inf)
+    for k in range(n):
+        ax, ay = polygon[k, 0], polygon[k, 1]
+        bx, by = polygon[(k + 1) % n, 0], polygon[(k + 1) % n, 1]
+        top, bottom = _sample_rows(min(ay, by), max(ay, by), mask.shape[0])
+        for row in range(max(top, first), min(bottom, last) + 1):
+            y = (row + 0.5) / SAMPLES - 0.5
+            x = ax if ay == by else ax + (y - ay) * (bx - ax) / (by - ay)
+            lo[row - first], hi[row - first] = min(lo[row - first], x), max(hi[row - first], x)
     for row in range(first, last + 1):
-        y = (row + 0.5) / SAMPLES - 0.5
-        lo, hi = math.inf, -math.inf
-        for k in range(n):
-            ax, ay = polygon[k, 0], polygon[k, 1]
-            bx, by = polygon[(k + 1) % n, 0], polygon[(k + 1) % n, 1]
-            if min(ay, by) <= y <= max(ay, by):
-                x = ax if ay == by else ax + (y - ay) * (bx - ax) / (by - ay)
-                lo, hi = min(lo, x), max(hi, x)
-        if lo <= hi:
-            _fill_row(mask, row, lo, hi)
+        if lo[row - first] <= hi[row - first]:
+            _fill_row(mask, row, lo[row - first], hi[row - first])
 
 
 @kernel
@@ -120,3 +126,89 @@ def coverage(
                 inside += (words[sample_row, column] * 0x01010101) >> 24 & 0xFF
             fraction[row, column] = inside / (SAMPLES * SAMPLES)
     return fraction
+
+
+@kernel
+def hull(points: FloatArray) -> FloatArray:
+    """The convex hull of points (n, 2), counter-clockwise (Andrew's monotone chain)."""
+    by_y = np.argsort(points[:, 1], kind="mergesort")
+    sorted_points = points[by_y[np.argsort(points[by_y, 0], kind="mergesort")]]  # by x, then y
+    n = len(points)
+    chain = np.empty((2 * n, 2))
+    size = 0
+    for sweep in range(2):  # the lower hull left to right, then the upper right to left
+        start = size
+        for k in range(n):
+            x, y = sorted_points[k if sweep == 0 else n - 1 - k]
+            while (
+                size >= start + 2
+                and (chain[size - 1, 0] - chain[size - 2, 0]) * (y - chain[size - 2, 1])
+                - (chain[size - 1, 1] - chain[size - 2, 1]) * (x - chain[size - 2, 0])
+                <= 0.0
+            ):
+                size -= 1
+            chain[size, 0], chain[size, 1] = x, y
+            size += 1
+        size -= 1  # each chain's last point is the other's first
+    return chain[:size].copy()
+
+
+@kernel
+def in_view(
+    centreline_m: FloatArray,
+    head_rims_m: FloatArray,
+    radius_m: float,
+    lateral_axis: int,
+    lateral_sign: float,
+    scale_m: float,
+    x_origin_m: float,
+    width: int,
+    height: int,
+) -> tuple[int, int, NDArray[np.float32]]:
+    """The swimmer's coverage in one view's region of `width` × `height` pixels: the lab's x
+    along the columns (from `x_origin_m`), the `lateral_axis` (1: y, 2: z) times its sign down
+    the rows from the middle one, `scale_m` per pixel. The tube of `radius_m` about the
+    centreline (n, 3) and the hull of the head's rims (m, 3; m = 0: none), sampled in their
+    box (2 px of margin) clipped to the region: (box column, box row, coverage), the coverage
+    (0, 0) when the swimmer is out of the region."""
+    middle = 0.5 * (height - 1)
+
+    def project(points_m: FloatArray) -> FloatArray:
+        pixels = np.empty((points_m.shape[0], 2))
+        for k in range(points_m.shape[0]):
+            pixels[k, 0] = (points_m[k, 0] - x_origin_m) / scale_m
+            pixels[k, 1] = points_m[k, lateral_axis] * lateral_sign / scale_m + middle
+        return pixels
+
+    path = project(centreline_m)
+    radius_px = radius_m / scale_m
+    head = hull(project(head_rims_m)) if head_rims_m.shape[0] >= 3 else np.empty((0, 2))
+    low = np.minimum(_column_min(path), _column_min(head))
+    high = np.maximum(_column_max(path), _column_max(head))
+    column = max(0, math.floor(low[0] - radius_px - 2))
+    row = max(0, math.floor(low[1] - radius_px - 2))
+    right = min(width, math.ceil(high[0] + radius_px + 2))
+    bottom = min(height, math.ceil(high[1] + radius_px + 2))
+    if right <= column or bottom <= row:
+        return column, row, np.zeros((0, 0), np.float32)
+    path[:, 0] -= column
+    path[:, 1] -= row
+    head[:, 0] -= column
+    head[:, 1] -= row
+    return column, row, coverage(path, radius_px, head, right - column, bottom - row)
+
+
+@inline_kernel
+def _column_min(points: FloatArray) -> FloatArray:
+    low = np.full(2, math.inf)
+    for k in range(points.shape[0]):
+        low[0], low[1] = min(low[0], points[k, 0]), min(low[1], points[k, 1])
+    return low
+
+
+@inline_kernel
+def _column_max(points: FloatArray) -> FloatArray:
+    high = np.full(2, -math.inf)
+    for k in range(points.shape[0]):
+        high[0], high[1] = max(high[0], points[k, 0]), max(high[1], points[k, 1])
+    return high
