@@ -257,21 +257,44 @@ def _rk4(
         y[i] /= norm
 
 
+@kernel
+def _norm(v: FloatArray) -> float:
+    return math.sqrt(float(np.sum(v * v)))
+
+
+@kernel
 def substeps(model: KernelModel, h: float, max_field_t: float) -> int:
     """Sub-steps per step that keep RK4 stable against the stiffest relaxation in force.
 
     `max_field_t` bounds |B| over the step (the largest field the present currents can make).
     """
-    moment = float(np.linalg.norm(model.moment_am2))
-    gravity_torque = float(
-        np.linalg.norm(model.buoyancy_n) * np.linalg.norm(model.buoyancy_lever_m)
-    )
+    moment = _norm(model.moment_am2)
+    gravity_torque = _norm(model.buoyancy_n) * _norm(model.buoyancy_lever_m)
     rate = model.max_rotational_mobility * (moment * max_field_t + gravity_torque)
     if math.isfinite(model.channel_radius_m):
         rate += model.contact_stiffness_n_m * (
             model.max_translational_mobility + model.max_lever_m**2 * model.max_rotational_mobility
         )
     return max(1, math.ceil(h * rate / STABLE_RATE_STEP))
+
+
+@kernel
+def centre_field_bound_t(
+    waveform: FloatArray, gains_t_per_a: FloatArray, start_s: float, duration_s: float, steps: int
+) -> float:
+    """A bound on |B| over `duration_s` from `start_s`: the largest centre field at the
+    `steps` + 1 step instants, with 10 % margin for the field map's departure from it (< 1 %
+    within 0.2 R) and for peaks between instants."""
+    largest_sq = 0.0
+    for k in range(steps + 1):
+        t = start_s + duration_s * k / steps
+        sq = 0.0
+        for axis in range(3):
+            wave = waveform[0, axis] * math.sin(waveform[1, axis] * t + waveform[2, axis])
+            b = (wave + waveform[3, axis]) * gains_t_per_a[axis]
+            sq += b * b
+        largest_sq = max(largest_sq, sq)
+    return 1.1 * math.sqrt(largest_sq)
 
 
 @kernel

@@ -29,7 +29,13 @@ from simulators.twin.hydrodynamics import (
     swimmer_resistance,
     tail_quadrature,
 )
-from simulators.twin.integrator import KernelModel, advance, substeps, velocities
+from simulators.twin.integrator import (
+    KernelModel,
+    advance,
+    centre_field_bound_t,
+    substeps,
+    velocities,
+)
 from simulators.twin.materials import Fluid
 from simulators.twin.vectors import rotation_matrix
 
@@ -158,6 +164,7 @@ class Twin:
             kt_j = BOLTZMANN_J_K * config.temperature_k
             cholesky = np.linalg.cholesky(self.mobility)
             self._brownian_factor = np.asarray(math.sqrt(2.0 * kt_j) * cholesky, np.float64)
+        self._centre_gains_t_per_a = config.coils.centre_gains_t_per_a
         self._acoustic_chains = [
             helix_chain(swimmer.helix, swimmer.tail_material, config.tail_spheres)
         ]
@@ -306,16 +313,6 @@ class Twin:
         points = state.position_m + self._model.contact_points_m @ state.rotation.T
         return points, self._model.contact_radii_m.copy()
 
-    def _field_bound_t(self, duration_s: float, n_steps: int) -> float:
-        """A bound on |B| over the next `duration_s`: the centre field at every step instant,
-        with 10 % margin for the field map's departure from it (< 1 % within 0.2 R) and for
-        peaks between instants."""
-        times = self._time_s + np.linspace(0.0, duration_s, n_steps + 1)
-        amplitude, omega, phase, offset = self._waveform
-        currents = amplitude * np.sin(np.outer(times, omega) + phase) + offset
-        field = currents * self.config.coils.centre_gains_t_per_a
-        return 1.1 * float(np.linalg.norm(field, axis=1).max())
-
     def velocities(self) -> tuple[FloatArray, FloatArray]:
         """(U, Ω) in the lab frame now."""
         v = np.array(velocities(self._model, self._time_s, self._y, self._waveform))
@@ -380,7 +377,10 @@ class Twin:
         noise = np.zeros((0, 6))
         if self.config.temperature_k > 0:
             noise = self._rng.standard_normal((n_steps, 6))
-        n_sub = substeps(self._model, h, self._field_bound_t(duration_s, n_steps))
+        bound_t = centre_field_bound_t(
+            self._waveform, self._centre_gains_t_per_a, self._time_s, duration_s, n_steps
+        )
+        n_sub = substeps(self._model, h, bound_t)
         y, blocked = advance(
             self._model,
             self._y,
