@@ -275,7 +275,7 @@ def _simulated_daqmx(
     feeding the amplifier model and the twin."""
     c, d = config.coils, config.daq
     daqmx = SimulatedDaqmx(
-        {d.device: DEVICE_MODELS[c.device_model]}, SteppedTime(twin.state.time_s)
+        {d.device: DEVICE_MODELS[c.device_model]}, SteppedTime(twin.time_s)
     )
     if c.grpc_address:  # asked for on the network (to reach it from elsewhere)
         host, _, port = c.grpc_address.rpartition(":")

@@ -98,7 +98,7 @@ class SimulatedCamera:
 
     def _expose(self) -> None:
         """One frame period of the world."""
-        start_s = self.twin.state.time_s
+        start_s = self.twin.time_s
         if self._before_frame is not None:
             self._before_frame(start_s)
         if self._pace is not None:

@@ -130,7 +130,7 @@ class SimulatedCoilOutput:
                 DAQmxErrors.INVALID_ATTRIBUTE_VALUE,
             )
             raise InstrumentError(f"cannot start the coil output: {error}") from error
-        self._sines = PhaseContinuousSines(self.twin.state.time_s)
+        self._sines = PhaseContinuousSines(self.twin.time_s)
         self._scheduled = []
         self._running = True
         self._fault = None
@@ -140,13 +140,13 @@ class SimulatedCoilOutput:
         waveform.check_range(self.range_v)
         self._requested = waveform
         if self._running:
-            self._schedule(waveform, self.twin.state.time_s + self.update_latency_s)
+            self._schedule(waveform, self.twin.time_s + self.update_latency_s)
 
     def zero(self) -> None:
         """Ramp down over `ramp_s` (in a few steps), then hold zero."""
         self._raise_fault()
         if self._running and not self._requested.is_zero:
-            start_s = self.twin.state.time_s + self.update_latency_s
+            start_s = self.twin.time_s + self.update_latency_s
             for k in range(1, RAMP_STEPS + 1):
                 factor = 1.0 - k / RAMP_STEPS
                 at_s = start_s + (k - 0.5) * self.ramp_s / RAMP_STEPS
@@ -178,7 +178,7 @@ class SimulatedCoilOutput:
     def _carrier_at(self, waveform: CoilWaveform, at_s: float) -> NDArray[np.float64]:
         """The carriers when `waveform` takes over at `at_s`. Like the hardware's buffer, a new
         waveform supersedes whatever was queued for later (a ramp still playing out)."""
-        now_s = self.twin.state.time_s
+        now_s = self.twin.time_s
         for t, queued in self._scheduled:
             if t <= now_s:
                 self._sines.update(queued, t)  # in force now: history, never rewritten

@@ -122,4 +122,4 @@ class TwinFeed:
             rows.append((current, axis.frequency_hz, axis.phase_rad - lag, dc))
         x, y, z = rows
         currents = CoilCurrents(*((x[i], y[i], z[i]) for i in range(4)))
-        self.twin.set_coil_currents(currents, at_s=max(at_s, self.twin.state.time_s))
+        self.twin.set_coil_currents(currents, at_s=max(at_s, self.twin.time_s))

@@ -303,6 +303,11 @@ class Twin:
     # --- state --------------------------------------------------------------------------
 
     @property
+    def time_s(self) -> float:
+        """The twin's clock (s): `state.time_s` without copying the state."""
+        return self._time_s
+
+    @property
     def state(self) -> TwinState:
         return TwinState(self._time_s, self._y[:3].copy(), self._y[3:].copy())
 
