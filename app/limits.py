@@ -16,6 +16,7 @@ RF amplifier's input sees as well) within the amplifier's maximum input; the tra
 
 from __future__ import annotations
 
+import cmath
 import math
 from dataclasses import astuple, dataclass
 
@@ -92,30 +93,29 @@ class CoilLimits:
         """max over time of |B| at the centre. When the sines share a frequency (they then share
         a carrier): exact without DC offsets, else sampled over one period (1e-4 margin for the
         samples' spacing); otherwise the bound √Σ(peak_k)², every axis at its peak at once."""
-        peaks = np.array(
-            [
-                a.peak_v * g * t
-                for a, g, t in zip(
-                    waveform.axes, self.amplifier_a_per_v, self.tesla_per_a, strict=True
-                )
-            ]
-        )
-        frequencies = {a.frequency_hz for a in waveform.axes if a.amplitude_v != 0.0}
+        axes = waveform.axes
+        peaks = [
+            a.peak_v * g * t
+            for a, g, t in zip(axes, self.amplifier_a_per_v, self.tesla_per_a, strict=True)
+        ]  # scalar arithmetic: three axes, every frame, where numpy's calls cost more
+        frequencies = {a.frequency_hz for a in axes if a.amplitude_v != 0.0}
         if len(frequencies) != 1 or 0.0 in frequencies:
             # Mixed frequencies, or a 0 Hz "sine" held at whatever phase its carrier has:
             # the bound, every axis at its peak at once. (No sine at all: the offsets alone.)
-            return float(np.linalg.norm(peaks))
-        volts = np.array([[a.amplitude_v, a.phase_rad, a.offset_v] for a in waveform.axes])
-        gain = np.array(self.amplifier_a_per_v) * np.array(self.tesla_per_a)
-        if not volts[:, 2].any():
+            return math.hypot(*peaks)
+        gain = [g * t for g, t in zip(self.amplifier_a_per_v, self.tesla_per_a, strict=True)]
+        if not any(a.offset_v for a in axes):
             # B_k = b_k sin(c + φ_k): |B|² = Σ b_k² (1 − cos(2c + 2φ_k)) / 2, whose largest
             # value is (Σ b_k² + |Σ b_k² e^{2iφ_k}|) / 2: exact, no samples
-            power = (gain * volts[:, 0]) ** 2
-            swing = abs(np.sum(power * np.exp(2j * volts[:, 1])))
-            return math.sqrt(0.5 * (power.sum() + swing))
+            power = [(g * a.amplitude_v) ** 2 for g, a in zip(gain, axes, strict=True)]
+            swing = abs(
+                sum(p * cmath.exp(2j * a.phase_rad) for p, a in zip(power, axes, strict=True))
+            )
+            return math.sqrt(0.5 * (sum(power) + swing))
+        volts = np.array([[a.amplitude_v, a.phase_rad, a.offset_v] for a in axes])
         # with DC offsets: sampled over the carrier (sin(c + φ) = sin c cos φ + cos c sin φ)
         sine = _SIN_CARRIER * np.cos(volts[:, 1]) + _COS_CARRIER * np.sin(volts[:, 1])
-        field = gain * (volts[:, 0] * sine + volts[:, 2])
+        field = np.array(gain) * (volts[:, 0] * sine + volts[:, 2])
         return float(np.linalg.norm(field, axis=1).max()) * (1.0 + 1e-4)
 
 
