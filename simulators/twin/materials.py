@@ -8,6 +8,7 @@ them; the others are typical handbook values, good to about 10 %.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 
@@ -62,10 +63,16 @@ class ElasticSolid:
 
 @dataclass(frozen=True)
 class Fluid:
+    """A Newtonian fluid at `temperature_c`. Its viscosity changes by the fraction
+    `viscosity_change_per_c` for each degree warmer, compounding (glycerol: −8.2 % per °C near
+    23 °C), the only property here that changes enough across a lab's day to matter."""
+
     name: str
     density_kg_m3: float
     sound_speed_m_s: float
     viscosity_pa_s: float
+    temperature_c: float = 25.0
+    viscosity_change_per_c: float = 0.0
 
     def __post_init__(self) -> None:
         _require_positive(
@@ -73,6 +80,11 @@ class Fluid:
             sound_speed_m_s=self.sound_speed_m_s,
             viscosity_pa_s=self.viscosity_pa_s,
         )
+        if not -1.0 < self.viscosity_change_per_c < 1.0:
+            raise ValueError(
+                f"{self.name}: viscosity change per °C must lie in (−1, 1), got "
+                f"{self.viscosity_change_per_c!r}"
+            )
 
     @property
     def compressibility_1_pa(self) -> float:
@@ -80,8 +92,15 @@ class Fluid:
         return 1.0 / (self.density_kg_m3 * self.sound_speed_m_s**2)
 
     def with_viscosity(self, viscosity_pa_s: float) -> Fluid:
-        """The same fluid at another viscosity (glycerol's changes 8 % per kelvin)."""
-        return Fluid(self.name, self.density_kg_m3, self.sound_speed_m_s, viscosity_pa_s)
+        """The same fluid with another viscosity at its temperature (a measured value, or
+        another mixture)."""
+        return dataclasses.replace(self, viscosity_pa_s=viscosity_pa_s)
+
+    def at_temperature(self, temperature_c: float) -> Fluid:
+        """The same fluid warmed (or cooled) to `temperature_c`."""
+        warmer_c = temperature_c - self.temperature_c
+        viscosity = self.viscosity_pa_s * (1.0 + self.viscosity_change_per_c) ** warmer_c
+        return dataclasses.replace(self, viscosity_pa_s=viscosity, temperature_c=temperature_c)
 
 
 SOLIDS: dict[str, ElasticSolid] = {
@@ -95,12 +114,20 @@ SOLIDS: dict[str, ElasticSolid] = {
     )
 }
 
+GLYCEROL_VISCOSITY_CHANGE_PER_C = -0.082  # near 23 °C (the thesis)
+
 FLUIDS: dict[str, Fluid] = {
     f.name: f
     for f in (
-        Fluid("water", 1000.0, 1480.0, 1.0e-3),
-        # Pure glycerol at room temperature; its viscosity is a setting in practice.
-        Fluid("glycerol", 1260.0, 1920.0, 1.0),
+        Fluid("water", 1000.0, 1480.0, 1.0e-3, 20.0, -0.023),
+        # Pure glycerol at room temperature (1 Pa·s at 24 °C by the correlation below); its
+        # viscosity is a setting in practice.
+        Fluid("glycerol", 1260.0, 1920.0, 1.0, 24.0, GLYCEROL_VISCOSITY_CHANGE_PER_C),
+        # 90 wt% glycerol in water at 25 °C: viscosity by Cheng's correlation (Ind. Eng. Chem.
+        # Res. 47, 3285, 2008; it gives −6.9 %/°C here, the thesis' −8.2 %/°C is kept), density
+        # and sound speed between water's and glycerol's. It takes up water from the air: 1 %
+        # more water is −13 % viscosity.
+        Fluid("glycerine-90", 1235.0, 1900.0, 0.156, 25.0, GLYCEROL_VISCOSITY_CHANGE_PER_C),
     )
 }
 

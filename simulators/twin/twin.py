@@ -9,6 +9,7 @@ does the same and returns the sampled trajectory.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -157,13 +158,7 @@ class Twin:
         self._rng = np.random.default_rng(seed)
         swimmer = config.swimmer
         self._com_body = swimmer.centre_of_mass_m
-        self.mobility: FloatArray = swimmer_mobility(config)
-        # √(2kT)·chol(M): what scales the Brownian kicks (none at 0 K)
-        self._brownian_factor: FloatArray = np.zeros((6, 6))
-        if config.temperature_k > 0:
-            kt_j = BOLTZMANN_J_K * config.temperature_k
-            cholesky = np.linalg.cholesky(self.mobility)
-            self._brownian_factor = np.asarray(math.sqrt(2.0 * kt_j) * cholesky, np.float64)
+        self._derive_from_fluid()
         self._centre_gains_t_per_a = config.coils.centre_gains_t_per_a
         self._acoustic_chains = [
             helix_chain(swimmer.helix, swimmer.tail_material, config.tail_spheres)
@@ -183,6 +178,15 @@ class Twin:
         if config.channel is not None:
             self._place_inside(config.channel)
         self._time_s = 0.0
+
+    def _derive_from_fluid(self) -> None:
+        """The mobility and what scales the Brownian kicks, √(2kT)·chol(M) (none at 0 K)."""
+        self.mobility: FloatArray = swimmer_mobility(self.config)
+        self._brownian_factor: FloatArray = np.zeros((6, 6))
+        if self.config.temperature_k > 0:
+            kt_j = BOLTZMANN_J_K * self.config.temperature_k
+            cholesky = np.linalg.cholesky(self.mobility)
+            self._brownian_factor = np.asarray(math.sqrt(2.0 * kt_j) * cholesky, np.float64)
 
     def _build_model(self) -> KernelModel:
         config, swimmer, fluid = self.config, self.config.swimmer, self.config.fluid
@@ -295,6 +299,17 @@ class Twin:
 
     def acoustic_load(self, acoustic: AcousticField) -> AcousticLoad:
         return acoustic_load(self._acoustic_chains, self.config.fluid, acoustic, self._com_body)
+
+    def set_fluid_temperature(self, temperature_c: float) -> None:
+        """The fluid warmed (or cooled) to `temperature_c` from now on: its viscosity, and with
+        it every drag and mobility, follow (`Fluid.at_temperature`); the state is kept."""
+        if not math.isfinite(temperature_c):
+            raise ValueError(f"the fluid's temperature must be finite, got {temperature_c!r}")
+        fluid = self.config.fluid.at_temperature(temperature_c)
+        self.config = dataclasses.replace(self.config, fluid=fluid)
+        self._derive_from_fluid()
+        self._model = self._build_model()
+        self.set_acoustic(self._acoustic)
 
     @property
     def acoustic(self) -> AcousticField | None:

@@ -48,3 +48,17 @@ def test_viscosity_change_keeps_the_rest():
     assert (thin.viscosity_pa_s, thin.density_kg_m3) == (0.2, 1260.0)
     with pytest.raises(ValueError, match="viscosity_pa_s"):
         Fluid("x", 1000.0, 1480.0, 0.0)
+
+
+def test_viscosity_falls_with_temperature_at_its_rate_compounded():
+    """−8.2 % per °C (the thesis' glycerol): one degree is a factor 0.918, five are 0.918⁵, and
+    back again is where it started."""
+    cold = fluid("glycerine-90")
+    assert (cold.temperature_c, cold.viscosity_change_per_c) == (25.0, -0.082)
+    assert cold.at_temperature(26.0).viscosity_pa_s == pytest.approx(0.918 * 0.156)
+    warm = cold.at_temperature(30.0)
+    assert warm.viscosity_pa_s == pytest.approx(0.156 * 0.918**5)
+    assert (warm.temperature_c, warm.density_kg_m3) == (30.0, cold.density_kg_m3)
+    assert warm.at_temperature(25.0).viscosity_pa_s == pytest.approx(0.156)
+    with pytest.raises(ValueError, match="per °C"):
+        Fluid("x", 1000.0, 1480.0, 1e-3, 20.0, -1.0)
