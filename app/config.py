@@ -150,12 +150,21 @@ class SwimmerConfig(Model):
     head_material: str = "ndfeb"
     moment_am2: Positive = 6e-4
     moment_angle_deg: float = 0.0
+    # the head points down the channel (−x), where gravity holds a head-heavy swimmer; the
+    # drive's pusher/puller sense follows it (simulation: the swimmer starts so)
+    head_down: bool = False
     start_mm: tuple[float, float, float] | None = None  # simulation; default: the coils' centre
 
 
 class FluidConfig(Model):
+    """The fluid, at its temperature: its viscosity at `temperature_c` is `viscosity_pa_s` (a
+    value measured on the day) or else the fluid's own, warmed or cooled from its reference
+    temperature by `viscosity_change_per_c` for each degree (compounding)."""
+
     name: str = "glycerol"
-    viscosity_pa_s: Positive | None = None  # default: the fluid's own
+    viscosity_pa_s: Positive | None = None  # at temperature_c; default: the fluid's own
+    temperature_c: Annotated[float, Field(ge=-20, le=100)] | None = None  # default: its own
+    viscosity_change_per_c: Annotated[float, Field(gt=-1, lt=1)] | None = None  # glycerol −0.082
 
 
 class ChannelConfig(Model):

@@ -10,6 +10,7 @@ the transducer's state before each frame.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import shutil
 import tempfile
@@ -19,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from app.config import RigConfig
 from app.limits import CoilLimits, GeneratorLimits, GuardedCoilOutput, GuardedFunctionGenerator
@@ -40,10 +42,11 @@ from simulators.transducer import AcousticChain
 from simulators.twin.channel import Channel
 from simulators.twin.coils import CoilSet, HelmholtzPair
 from simulators.twin.geometry import Head, Helix, Swimmer
-from simulators.twin.materials import fluid, solid
-from simulators.twin.twin import Twin, TwinConfig, swimmer_mobility
+from simulators.twin.materials import Fluid, fluid, solid
+from simulators.twin.twin import Twin, TwinConfig, axis_angle_quaternion, swimmer_mobility
 
 MM = 1e-3
+FloatArray = NDArray[np.float64]
 
 
 def simulated(config: RigConfig, seed: int | None) -> RigConfig:
@@ -80,9 +83,7 @@ def twin_config(config: RigConfig) -> TwinConfig:
         moment_am2=s.moment_am2,
         moment_angle_rad=math.radians(s.moment_angle_deg),
     )  # fmt: skip
-    medium = fluid(config.fluid.name)
-    if config.fluid.viscosity_pa_s is not None:
-        medium = medium.with_viscosity(config.fluid.viscosity_pa_s)
+    medium = rig_fluid(config)
     cx, cy, cz = config.coils.centre_mm
     return TwinConfig(
         swimmer=swimmer,
@@ -94,6 +95,26 @@ def twin_config(config: RigConfig) -> TwinConfig:
             poiseuille_max_m_s=config.channel.poiseuille_mm_s * MM,
         ),
         time_step_s=config.time_step_ms * MM,
+    )
+
+
+def rig_fluid(config: RigConfig) -> Fluid:
+    """The configured fluid at its configured temperature (`FluidConfig`)."""
+    f = config.fluid
+    medium = fluid(f.name)
+    if f.viscosity_change_per_c is not None:
+        medium = dataclasses.replace(medium, viscosity_change_per_c=f.viscosity_change_per_c)
+    if f.temperature_c is not None:
+        medium = medium.at_temperature(f.temperature_c)
+    if f.viscosity_pa_s is not None:
+        medium = medium.with_viscosity(f.viscosity_pa_s)
+    return medium
+
+
+def start_orientation(config: RigConfig) -> FloatArray:
+    """The twin's starting quaternion: head up (+x), or turned over about y (head down)."""
+    return axis_angle_quaternion(
+        np.array([0.0, 1.0, 0.0]), math.pi if config.swimmer.head_down else 0.0
     )
 
 
@@ -215,7 +236,12 @@ def assemble(
         if needs_twin:
             start = config.swimmer.start_mm
             start_m = None if start is None else np.array(start) * MM
-            twin = Twin(twin_config(config), seed=config.seed, position_m=start_m)
+            twin = Twin(
+                twin_config(config),
+                seed=config.seed,
+                position_m=start_m,
+                orientation=start_orientation(config),
+            )
 
         daqmx = feed = None
         address = config.coils.grpc_address  # of an NI gRPC Device Server, if any
@@ -274,9 +300,7 @@ def _simulated_daqmx(
     """The simulated NI-DAQmx device on its gRPC server (and its address), in the twin's time,
     feeding the amplifier model and the twin."""
     c, d = config.coils, config.daq
-    daqmx = SimulatedDaqmx(
-        {d.device: DEVICE_MODELS[c.device_model]}, SteppedTime(twin.time_s)
-    )
+    daqmx = SimulatedDaqmx({d.device: DEVICE_MODELS[c.device_model]}, SteppedTime(twin.time_s))
     if c.grpc_address:  # asked for on the network (to reach it from elsewhere)
         host, _, port = c.grpc_address.rpartition(":")
         server = DaqmxServer(daqmx, host or "127.0.0.1", int(port or 0))

@@ -9,8 +9,9 @@ configuration says.
 
 How step-out is seen by the camera alone: below it, the propulsion speed grows in proportion to
 the rate (a fixed advance per turn); above it, the swimmer slips and the speed falls. The speed
-is taken from a pusher and a puller measurement at the same rate, u = (v₊ − v₋) / 2, so that
-sinking under gravity, (v₊ + v₋) / 2, cancels out of it.
+is taken from a rising and a sinking measurement at the same rate (pusher then puller with the
+head up, the other way round with it down), u = (v₊ − v₋) / 2, so that sinking under gravity,
+(v₊ + v₋) / 2, cancels out of it.
 """
 
 from __future__ import annotations

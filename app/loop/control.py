@@ -30,7 +30,7 @@ import numpy as np
 from scipy.signal import savgol_coeffs
 
 from app.config import ControlConfig
-from app.loop.field import Direction
+from app.loop.field import Direction, propels_up
 
 DERIVATIVE_SAMPLES = 10
 DERIVATIVE_ORDER = 2
@@ -66,9 +66,10 @@ class SineTarget:
         return (x, y, z)
 
 
-def steering_sign(direction: Direction) -> float:
-    """+1 when the head-up swimmer swims along the rotation axis ê_B (pusher), −1 (puller)."""
-    return 1.0 if direction == "pusher" else -1.0
+def steering_sign(direction: Direction, head_down: bool = False) -> float:
+    """+1 when the swimmer swims along the rotation axis ê_B (up the channel: a pusher head up,
+    a puller head down), −1 when against it."""
+    return 1.0 if propels_up(direction, head_down) else -1.0
 
 
 def rotation_rate_hz(

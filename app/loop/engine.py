@@ -240,7 +240,8 @@ class Engine:
         """B0 of the presets, turning at `rate_hz` in the presets' sense, the axis tilted."""
         drive = self._config.drive
         handedness = self._config.swimmer.handedness
-        frequency_hz = rotation_frequency_hz(rate_hz, drive.direction, handedness)
+        head_down = self._config.swimmer.head_down
+        frequency_hz = rotation_frequency_hz(rate_hz, drive.direction, handedness, head_down)
         return FieldCommand(drive.field_mt * MM, frequency_hz, tilt_y, tilt_z)
 
     def _set_field(self, command: FieldCommand) -> None:
@@ -381,7 +382,7 @@ class Engine:
         return FieldCommand(config.drive.field_mt * MM, rate, tilt, tilt)
 
     def _new_steering(self) -> SteeringController:
-        sign = steering_sign(self._config.drive.direction)
+        sign = steering_sign(self._config.drive.direction, self._config.swimmer.head_down)
         return SteeringController(self._config.control, self._period_s, sign)
 
     # --- modes ------------------------------------------------------------------------------

@@ -30,10 +30,20 @@ Profile = Literal["sine", "cosine"]
 PROFILE_PHASE_RAD: dict[Profile, float] = {"sine": 0.0, "cosine": 0.5 * math.pi}
 
 
-def rotation_frequency_hz(rate_hz: float, direction: Direction, handedness: Handedness) -> float:
-    """The signed field frequency that makes a head-up swimmer push (or pull) at `rate_hz`."""
+def propels_up(direction: Direction, head_down: bool) -> bool:
+    """Whether the drive moves the swimmer up the channel (+x): head first with the head up
+    (pusher), tail first with the head down (puller). A helix's screw sense moves it the same
+    way in the lab whichever end is up, so this is what signs the rotation."""
+    return (direction == "pusher") != head_down
+
+
+def rotation_frequency_hz(
+    rate_hz: float, direction: Direction, handedness: Handedness, head_down: bool = False
+) -> float:
+    """The signed field frequency that makes the swimmer push (or pull) at `rate_hz`, its
+    head up or down: a right-handed tail rises for ω < 0."""
     chirality = 1.0 if handedness == "right" else -1.0
-    sense = -chirality if direction == "pusher" else chirality
+    sense = -chirality if propels_up(direction, head_down) else chirality
     return sense * abs(rate_hz)
 
 

@@ -37,6 +37,7 @@ from app.loop.commands import (
 )
 from app.loop.control import FixedTarget
 from app.loop.engine import Engine
+from app.loop.field import Direction, propels_up
 from app.loop.modes import Mode, TransitionRefusedError
 from app.loop.telemetry import Snapshot
 from app.rig import rotational_mobility_rad_s_n_m
@@ -225,20 +226,24 @@ class CampaignRunner:
         search = StepOutSearch(rates, step.resolution_hz)
         home = self._position_mm()
         detail.update(field_mt=field_mt, points=search.points)
+        # the sense that lifts the swimmer first, whichever way its head points
+        head_down = config.swimmer.head_down
+        senses: tuple[Direction, Direction] = ("pusher", "puller")
+        rising_first = senses if propels_up("pusher", head_down) else senses[::-1]
         try:
             while (rate := search.next_rate()) is not None:
                 velocities = []
-                for direction in ("pusher", "puller"):
+                for direction in rising_first:
                     changes = {"field_mt": field_mt, "f_hover_hz": rate, "direction": direction}
                     outcome, velocity = self._velocity(step, drive, changes, snapshots)
                     if outcome != "done":
                         return outcome
                     velocities.append(velocity)
-                pushed, pulled = velocities
-                if pushed is None or pulled is None:
+                rose, sank = velocities
+                if rose is None or sank is None:
                     detail["reason"] = f"the swimmer was not seen at {rate:g} Hz"
                     return "failed"
-                search.record(rate, 0.5 * (pushed - pulled))
+                search.record(rate, 0.5 * (rose - sank))
                 here = self._position_mm()
                 if (
                     home is not None

@@ -9,7 +9,7 @@ import pytest
 from app.config import ControlConfig, RigConfig
 from app.loop.control import SineTarget, SteeringController, rotation_rate_hz, steering_sign
 from app.loop.field import FieldCommand, rotation_frequency_hz
-from app.rig import field_synthesis, twin_config
+from app.rig import field_synthesis, start_orientation, twin_config
 from simulators.coil_output import AmplifierModel, SimulatedCoilOutput
 from simulators.twin.twin import Twin
 
@@ -81,10 +81,17 @@ def test_sine_reference():
 
 
 @pytest.mark.parametrize("direction", ["pusher", "puller"])
-def test_the_steering_tilt_moves_the_twin_toward_the_target(direction):
-    """Open loop on the twin (no walls): the law's tilt for a +y error moves the swimmer −y."""
-    config = RigConfig.model_validate({"drive": {"direction": direction}})
-    twin = Twin(dataclasses.replace(twin_config(config), channel=None))
+@pytest.mark.parametrize("head_down", [False, True])
+def test_the_steering_tilt_moves_the_twin_toward_the_target(direction, head_down):
+    """Open loop on the twin (no walls): the law's tilt for a +y error moves the swimmer −y,
+    whichever end leads and whichever way the head points."""
+    config = RigConfig.model_validate(
+        {"drive": {"direction": direction}, "swimmer": {"head_down": head_down}}
+    )
+    twin = Twin(
+        dataclasses.replace(twin_config(config), channel=None),
+        orientation=start_orientation(config),
+    )
     x, y, z = config.coils.axes
     amplifiers = (
         AmplifierModel(x.amplifier_a_per_v),
@@ -93,10 +100,11 @@ def test_the_steering_tilt_moves_the_twin_toward_the_target(direction):
     )
     output = SimulatedCoilOutput(twin, amplifiers)
     output.start()
-    law = SteeringController(ControlConfig(threshold_mm=0.0), PERIOD_S, steering_sign(direction))
+    sign = steering_sign(direction, head_down)
+    law = SteeringController(ControlConfig(threshold_mm=0.0), PERIOD_S, sign)
     rate_hz = config.drive.f_hover_hz
     tilt_y, tilt_z = law.update((0.1, 0.0), rate_hz)
-    frequency_hz = rotation_frequency_hz(rate_hz, direction, "right")
+    frequency_hz = rotation_frequency_hz(rate_hz, direction, "right", head_down)
     output.apply(field_synthesis(config).waveform(FieldCommand(5e-3, frequency_hz, 0.0, 0.0)))
     twin.advance(1.0)
     tilted = FieldCommand(5e-3, frequency_hz, tilt_y, tilt_z)

@@ -8,12 +8,18 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from app.loop.field import AxisTrim, FieldCommand, FieldSynthesis, rotation_frequency_hz
+from app.loop.field import (
+    AxisTrim,
+    FieldCommand,
+    FieldSynthesis,
+    propels_up,
+    rotation_frequency_hz,
+)
 from drivers.base import PhaseContinuousSines
 from simulators.twin.coils import CoilCurrents
 from simulators.twin.materials import fluid
 from simulators.twin.presets import printed_swimmer
-from simulators.twin.twin import Twin, TwinConfig
+from simulators.twin.twin import Twin, TwinConfig, axis_angle_quaternion
 
 VOLTS_PER_TESLA = (400.0, 500.0, 600.0)
 SYNTHESIS = FieldSynthesis(VOLTS_PER_TESLA)
@@ -69,13 +75,18 @@ def test_gain_and_offset_per_axis():
 
 @pytest.mark.parametrize("handedness", ["right", "left"])
 @pytest.mark.parametrize(("direction", "head_first"), [("pusher", True), ("puller", False)])
-def test_pusher_swims_head_first_on_the_twin(handedness, direction, head_first):
-    """The sign of ω for each mode, measured: a head-up swimmer, no gravity, no walls."""
+@pytest.mark.parametrize("head_down", [False, True])
+def test_pusher_swims_head_first_on_the_twin(handedness, direction, head_first, head_down):
+    """The sign of ω for each mode, measured: a swimmer head up or head down, no gravity, no
+    walls; the mode says which end leads, the head's side which way that is."""
     swimmer = printed_swimmer()
     helix = dataclasses.replace(swimmer.helix, handedness=handedness)
     swimmer = dataclasses.replace(swimmer, helix=helix)
-    twin = Twin(TwinConfig(swimmer=swimmer, fluid=fluid("glycerol"), gravity=False))
-    frequency_hz = rotation_frequency_hz(5.0, direction, handedness)
+    turned = axis_angle_quaternion(np.array([0.0, 1.0, 0.0]), math.pi if head_down else 0.0)
+    twin = Twin(
+        TwinConfig(swimmer=swimmer, fluid=fluid("glycerol"), gravity=False), orientation=turned
+    )
+    frequency_hz = rotation_frequency_hz(5.0, direction, handedness, head_down)
     gains = twin.config.coils.centre_gains_t_per_a
     waveform = SYNTHESIS.waveform(FieldCommand(5e-3, frequency_hz))
     amplitudes_a = [
@@ -90,5 +101,6 @@ def test_pusher_swims_head_first_on_the_twin(handedness, direction, head_first):
     )
     start_m = twin.state.position_m[0]
     twin.advance(1.0)
-    assert twin.state.axis[0] > 0.99  # still head up
-    assert (twin.state.position_m[0] > start_m) == head_first
+    assert twin.state.axis[0] == pytest.approx(-1.0 if head_down else 1.0, abs=0.01)
+    rose = twin.state.position_m[0] > start_m
+    assert rose == (head_first != head_down) == propels_up(direction, head_down)
