@@ -13,8 +13,11 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from drivers.sensors import SENSORS
+
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
+NonNegativeInt = Annotated[int, Field(ge=0)]
 
 
 class Model(BaseModel):
@@ -121,7 +124,12 @@ class TransducerConfig(Model):
 
 
 class CameraConfig(Model):
+    """The camera and the image it reads out. `model`: a camera whose sensor limits the region
+    and the rate (`drivers.sensors`); "generic" (the default) has no limits but these."""
+
     backend: Literal["simulated", "opencv", "basler"] = "simulated"
+    model: Literal["generic", "acA2440-75um"] = "generic"
+    sensor_offset_px: tuple[NonNegativeInt, NonNegativeInt] = (0, 0)  # the region on the sensor
     source: int | str = 0  # opencv: device index, video file or URL
     serial: str | None = None  # basler: None takes the first camera
     width_px: Annotated[int, Field(gt=0)] = 576  # even: video encoders drop an odd column
@@ -135,6 +143,16 @@ class CameraConfig(Model):
     z_sign: Literal[1, -1] = -1  # the mirror flips the x–z view
     noise_grey: NonNegative = 3.0  # simulation
     blur_px: NonNegative = 0.8  # simulation
+
+    @model_validator(mode="after")
+    def _readable(self) -> CameraConfig:
+        if self.model != "generic":
+            why = SENSORS[self.model].problem(
+                self.width_px, self.height_px, self.sensor_offset_px, self.fps
+            )
+            if why is not None:
+                raise ValueError(why)
+        return self
 
 
 class SwimmerConfig(Model):

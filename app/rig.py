@@ -28,6 +28,7 @@ from app.loop.field import AxisTrim, FieldSynthesis
 from app.loop.vision import VisionSettings
 from drivers.agilent33220a import Agilent33220A
 from drivers.base import Camera, CoilOutput, Region
+from drivers.sensors import SENSORS
 from simulators.agilent33220a import Agilent33220A as SimulatedGenerator
 from simulators.agilent33220a import GeneratorOutput
 from simulators.camera import SimulatedCamera
@@ -376,7 +377,11 @@ def _camera(
         from drivers.basler import BaslerCamera
 
         serial = c.serial or None  # empty in TOML: the first camera found
-        return BaslerCamera(serial, width_px=c.width_px, height_px=c.height_px, fps=c.fps)
+        x, y = c.sensor_offset_px
+        return BaslerCamera(
+            serial, width_px=c.width_px, height_px=c.height_px, offset_x_px=x, offset_y_px=y,
+            fps=c.fps,
+        )  # fmt: skip
     if twin is None:
         raise AssertionError("a simulated camera needs the twin")
     return SimulatedCamera(

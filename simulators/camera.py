@@ -22,6 +22,7 @@ from drivers.base import (
     InstrumentError,
     InstrumentTimeoutError,
 )
+from drivers.sensors import Sensor
 from simulators.renderer import (
     CameraLayout,
     RenderStyle,
@@ -43,9 +44,15 @@ class SimulatedCamera:
         seed: int = 0,
         before_frame: Callable[[float], None] | None = None,
         pace: Callable[[float], None] | None = None,
+        sensor: Sensor | None = None,
+        sensor_offset_px: tuple[int, int] = (0, 0),
     ) -> None:
+        """`sensor`: the camera model whose readout limits the image and the rate (the image
+        read from `sensor_offset_px` on it); refused at `open`, as the camera would."""
         if not fps > 0:
             raise ValueError(f"frame rate must be positive, got {fps}")
+        self.sensor = sensor
+        self.sensor_offset_px = sensor_offset_px
         self.twin = twin
         self.layout = layout or CameraLayout()
         self.style = style or RenderStyle()
@@ -63,6 +70,11 @@ class SimulatedCamera:
     def open(self) -> CameraSettings:
         if self._disconnected:
             raise InstrumentDisconnectedError("the simulated camera is disconnected")
+        if self.sensor is not None:
+            size = (self.layout.width_px, self.layout.height_px)
+            why = self.sensor.problem(*size, self.sensor_offset_px, self.fps)
+            if why is not None:
+                raise InstrumentError(f"the simulated camera cannot: {why}")
         self._open = True
         return CameraSettings(self.layout.width_px, self.layout.height_px, self.fps)
 
