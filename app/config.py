@@ -313,6 +313,13 @@ class ServerConfig(Model):
     tokens: list[TokenConfig] = []
     cors_origins: list[str] = []  # closed by default
     video_segment_s: Positive = 2.0  # a kill loses at most this much video
+    # ffv1: lossless, 7 ms a frame of 576 × 740 here; mjpg: JPEG at `video_quality`, a fifth of
+    # that and half the size at 95 (RMS error 1.8 grey levels, under the sensor's noise)
+    video_codec: Literal["ffv1", "mjpg"] = "ffv1"
+    video_quality: Annotated[int, Field(ge=50, le=100)] = 95  # mjpg
+    # video the writer may hold back while the disk or the encoder falls behind the camera;
+    # beyond it a frame's image is dropped (its telemetry row kept, the count in run.json)
+    video_backlog_s: Annotated[float, Field(gt=0, le=60)] = 2.0
     # below this, a run ends in FAULT (checked once a second); at start-up: read-only
     min_free_disk_mb: Annotated[float, Field(ge=0)] = 50.0
 

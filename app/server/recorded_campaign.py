@@ -16,7 +16,7 @@ from app.server.campaigns.runner import StepResult, campaign_status
 from app.server.campaigns.spec import Campaign
 from app.server.catalog import Catalog, new_campaign_id
 from app.server.disk import DataDisk
-from app.server.recording import Recorder, run_header
+from app.server.recording import Recorder, VideoSettings, run_header
 
 log = logging.getLogger(__name__)
 
@@ -38,10 +38,9 @@ def recorded_campaign(
     def failed(cause: str) -> None:
         log.error("recording stopped: %s", cause)
 
-    recorder = Recorder(
-        data_root, catalog, run_header(config), config.camera.fps,
-        config.server.video_segment_s, disk, failed,
-    )  # fmt: skip
+    recorder = Recorder(  # virtual time: every frame's image is kept
+        data_root, catalog, run_header(config), VideoSettings.of(config, True), disk, failed
+    )
     campaign_id = new_campaign_id()
     catalog.add_campaign(
         campaign_id, campaign.name, campaign.model_dump(mode="json"), len(campaign.expanded())

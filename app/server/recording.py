@@ -3,21 +3,26 @@
 A run starts when INITIALIZE reaches its target (as in the lab) or on request, and ends when
 the engine goes IDLE (completed) or FAULT (fault). Its directory holds:
 
-- `video/segment-NNNNN.avi`: lossless FFV1, a new segment every `segment_s` (2 s), so a kill
-  loses at most the segment being written;
-- `telemetry.csv`: one row per frame, flushed as it goes;
+- `video/segment-NNNNN.avi`: lossless FFV1, or JPEGs of a set quality (MJPG: a fifth of the
+  encoding time), a new segment every `segment_s` (2 s), so a kill loses at most the segment
+  being written;
+- `telemetry.csv`: one row per frame, flushed as it goes; `video_frame` says where in the video
+  the frame is (empty if its image was dropped);
 - `events.jsonl`: one JSON line per event, each with its frame number, fsynced;
 - `run.json`: the configuration snapshot, versions, start, and (at the end) the outcome and
   the mirror's alignment over the run (`app.calibration.mirror`).
 
 The engine thread only queues messages (`__call__`); a writer thread does the writing, so a
-slow disk never slows the loop.
+slow disk never slows the loop. Images wait at most `backlog_s` of frames: beyond that the
+engine, on the wall clock, drops the frame's image (its row is kept, the count and an event go
+in the run) rather than hold a growing queue; in virtual time it waits for the writer instead.
 """
 
 from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import errno
 import json
 import logging
@@ -28,10 +33,11 @@ import secrets
 import sqlite3
 import threading
 from collections.abc import Callable
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Literal
 
 import cv2
 import numpy as np
@@ -74,9 +80,11 @@ TELEMETRY_COLUMNS = [
     "truth_y_mm",
     "truth_z_mm",
     "x_disagreement_mm",  # x seen directly minus x seen in the mirror
+    "video_frame",  # its index in the run's video (segments in order); empty: not in it
 ]
 FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT)
 _START = object()  # a request to start recording at the next frame
+_DROPPED = object()  # marks a snapshot whose image was not queued
 _CLOSE = object()
 
 
@@ -112,7 +120,31 @@ def _cell(value: Any) -> str:
     return str(value)
 
 
-def telemetry_row(s: Snapshot) -> list[str]:
+@dataclass(frozen=True)
+class VideoSettings:
+    """How runs' video is written (`ServerConfig`'s video_* settings and the camera's rate)."""
+
+    fps: float
+    segment_s: float = 2.0
+    codec: Literal["ffv1", "mjpg"] = "ffv1"
+    quality: int = 95  # mjpg
+    backlog_s: float = 2.0
+    keep_every_frame: bool = False  # virtual time: the engine waits for the writer
+
+    @classmethod
+    def of(cls, config: RigConfig, keep_every_frame: bool) -> VideoSettings:
+        s = config.server
+        return cls(
+            config.camera.fps, s.video_segment_s, s.video_codec, s.video_quality,
+            s.video_backlog_s, keep_every_frame,
+        )  # fmt: skip
+
+    @property
+    def backlog_frames(self) -> int:
+        return max(1, round(self.backlog_s * self.fps))
+
+
+def telemetry_row(s: Snapshot, video_frame: int | None) -> list[str]:
     e = s.estimate
     position = (e.position_mm if e is not None else None) or (None, None, None)
     target = s.target_mm or (None, None, None)
@@ -136,6 +168,7 @@ def telemetry_row(s: Snapshot) -> list[str]:
         s.loop_latency_s * 1e3,
         *truth,
         None if e is None else e.x_disagreement_mm,
+        video_frame,
     ]
     return [_cell(v) for v in values]
 
@@ -147,17 +180,18 @@ class Run:
         self,
         root: Path,
         about: dict[str, Any],
-        fps: float,
-        segment_s: float,
+        video: VideoSettings,
         reason: str,
         campaign_id: str | None,
     ) -> None:
         self.id = new_run_id()
         self.directory = root / self.id
         (self.directory / "video").mkdir(parents=True)
-        self.fps = fps
-        self.frames_per_segment = max(1, round(segment_s * fps))
+        self.video = video
+        self.frames_per_segment = max(1, round(video.segment_s * video.fps))
         self.frames = 0
+        self.video_frames = 0
+        self.video_frames_dropped = 0
         self.mirror = MirrorCheck()
         self._segment: cv2.VideoWriter | None = None
         self._segment_index = 0
@@ -171,7 +205,11 @@ class Run:
             "started_at": now_iso(),
             "reason": reason,
             "campaign_id": campaign_id,
-            "fps": fps,
+            "fps": video.fps,
+            "video": {
+                "codec": video.codec,
+                "quality": video.quality if video.codec == "mjpg" else None,
+            },
             "versions": versions(),
             **about,
             "outcome": None,
@@ -183,25 +221,35 @@ class Run:
         temporary.write_text(json.dumps(self.header, indent=2, default=str))
         os.replace(temporary, self.directory / "run.json")
 
-    def frame(self, snapshot: Snapshot) -> None:
+    def frame(self, snapshot: Snapshot, dropped: bool = False) -> None:
+        """One frame: its image into the video (unless it was `dropped` on the way), its row."""
+        video_frame = None
         if snapshot.image is not None:
             self._video(snapshot.image)
-        self._table.writerow(telemetry_row(snapshot))
+            video_frame, self.video_frames = self.video_frames, self.video_frames + 1
+        if dropped:
+            self.video_frames_dropped += 1
+        self._table.writerow(telemetry_row(snapshot, video_frame))
         self._telemetry.flush()
         self.frames += 1
         if snapshot.estimate is not None:
             self.mirror.add(snapshot.estimate.x_disagreement_mm)
 
     def _video(self, image: np.ndarray) -> None:
-        if self._segment is None or self.frames % self.frames_per_segment == 0:
+        if self._segment is None or self.video_frames % self.frames_per_segment == 0:
             if self._segment is not None:
                 self._segment.release()
             path = self.directory / "video" / f"segment-{self._segment_index:05d}.avi"
-            height, width = image.shape[:2]
-            fourcc = cv2.VideoWriter.fourcc(*"FFV1")
-            self._segment = cv2.VideoWriter(str(path), fourcc, self.fps, (width, height), False)
+            self._segment = _video_writer(path, self.video, image.shape[1], image.shape[0])
             self._segment_index += 1
-        self._segment.write(image)
+        if self.video.codec == "mjpg":
+            quality = [cv2.IMWRITE_JPEG_QUALITY, self.video.quality]
+            encoded, jpeg = cv2.imencode(".jpg", image, quality)
+            if not encoded:
+                raise OSError(f"could not encode frame {self.video_frames} as JPEG")
+            self._segment.write(jpeg)
+        else:
+            self._segment.write(image)
 
     def event(self, event: Event) -> None:
         self._events.write(event_line(event.frame, event.time_s, event.kind, event.detail))
@@ -220,9 +268,26 @@ class Run:
             outcome_reason=reason,
             ended_at=now_iso(),
             frames=self.frames,
+            video_frames=self.video_frames,
+            video_frames_dropped=self.video_frames_dropped,
             mirror=self.mirror.report(),
         )
         self._write_header()
+
+
+def _video_writer(path: Path, video: VideoSettings, width: int, height: int) -> cv2.VideoWriter:
+    """A segment's writer: FFV1 encoded by FFmpeg, or JPEGs (encoded by libjpeg, at the set
+    quality, which FFmpeg's own MJPEG encoder does not take) muxed as they are."""
+    if video.codec == "mjpg":
+        raw = [cv2.VIDEOWRITER_PROP_RAW_VIDEO, 1, cv2.VIDEOWRITER_PROP_IS_COLOR, 0]
+        fourcc = cv2.VideoWriter.fourcc(*"MJPG")
+        writer = cv2.VideoWriter(str(path), cv2.CAP_FFMPEG, fourcc, video.fps, (width, height), raw)
+    else:
+        fourcc = cv2.VideoWriter.fourcc(*"FFV1")
+        writer = cv2.VideoWriter(str(path), fourcc, video.fps, (width, height), False)
+    if not writer.isOpened():
+        raise OSError(f"cannot open a {video.codec} video at {path}")
+    return writer
 
 
 class Recorder:
@@ -233,8 +298,7 @@ class Recorder:
         data_root: Path,
         catalog: Catalog,
         about: dict[str, Any],
-        fps: float,
-        segment_s: float,
+        video: VideoSettings,
         disk: DataDisk,
         on_failure: Callable[[str], None],
     ) -> None:
@@ -247,19 +311,35 @@ class Recorder:
             self.runs_root.mkdir(parents=True, exist_ok=True)
         self.catalog = catalog
         self.about = about
-        self.fps = fps
-        self.segment_s = segment_s
+        self.video = video
+        self.video_frames_dropped = 0  # images the engine did not queue (wall clock, behind)
+        self._images_queued = 0
+        self._room = threading.Condition()
         self.campaign_id: str | None = None  # runs made while a campaign runs belong to it
         self.active: Run | None = None
         self._on_failure = on_failure
         self._last: Snapshot | None = None
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._start_requested = False
+        self._dropped_reported = 0  # the active run's drops already told in its events
         self._thread = threading.Thread(target=self._write, name="recorder", daemon=True)
         self._thread.start()
 
     def __call__(self, message: Message) -> None:
+        if isinstance(message, Snapshot) and message.image is not None:
+            with self._room:
+                if self.video.keep_every_frame:  # the writer catches up (unless it stopped)
+                    while self._images_queued >= self.video.backlog_frames and self._writing():
+                        self._room.wait(timeout=0.5)
+                elif self._images_queued >= self.video.backlog_frames:
+                    self.video_frames_dropped += 1
+                    self._queue.put((_DROPPED, dataclasses.replace(message, image=None)))
+                    return
+                self._images_queued += 1
         self._queue.put(message)
+
+    def _writing(self) -> bool:
+        return self._thread.is_alive()
 
     def request_start(self) -> None:
         """Start recording at the next frame, whatever the mode (an operator's request)."""
@@ -292,16 +372,32 @@ class Recorder:
         elif isinstance(item, Event):
             self._on_event(item)
         elif isinstance(item, Snapshot):
-            self._on_snapshot(item)
+            try:
+                self._on_snapshot(item)
+            finally:
+                if item.image is not None:
+                    with self._room:
+                        self._images_queued -= 1
+                        self._room.notify()
+        elif isinstance(item, tuple) and item[0] is _DROPPED:
+            self._on_snapshot(item[1], dropped=True)
 
-    def _on_snapshot(self, snapshot: Snapshot) -> None:
+    def _on_snapshot(self, snapshot: Snapshot, dropped: bool = False) -> None:
         if self.active is None and self._start_requested:
             self._open("requested")
         if self.active is None:
             return
-        self.active.frame(snapshot)
+        run = self.active
+        if dropped and run.video_frames_dropped == self._dropped_reported:
+            detail = {
+                "cause": "the video writer fell behind the camera",
+                "backlog_s": self.video.backlog_s,
+            }
+            run.event(Event(snapshot.frame, snapshot.time_s, "video_frames_dropped", detail))
+        run.frame(snapshot, dropped)
         self._last = snapshot
-        if self.active.frames % max(1, round(self.fps)) == 0:  # once a second
+        if run.frames % max(1, round(self.video.fps)) == 0:  # once a second
+            self._dropped_reported = run.video_frames_dropped
             cause = self.disk.low()
             if cause is not None:
                 self._recording_failed(f"data disk full: {cause}")
@@ -345,7 +441,8 @@ class Recorder:
         if self.disk.full is not None:
             log.warning("not recording (%s): %s", reason, self.disk.full)
             return
-        run = Run(self.runs_root, self.about, self.fps, self.segment_s, reason, self.campaign_id)
+        run = Run(self.runs_root, self.about, self.video, reason, self.campaign_id)
+        self._dropped_reported = 0
         self.catalog.add_run(run.id, run.directory, self.campaign_id)
         self.active = run
 

@@ -34,7 +34,7 @@ from app.server.campaigns.runner import CampaignControl, CampaignRunner, campaig
 from app.server.campaigns.spec import Campaign
 from app.server.catalog import Catalog, new_campaign_id
 from app.server.disk import DataDisk
-from app.server.recording import Recorder, run_header
+from app.server.recording import Recorder, VideoSettings, run_header
 from app.server.recovery import recover_runs
 from app.supervisor.heartbeat import HeartbeatSender
 
@@ -297,8 +297,7 @@ class Service:
                 data_root,
                 self.catalog,
                 run_header(config),
-                config.camera.fps,
-                config.server.video_segment_s,
+                VideoSettings.of(config, keep_every_frame=virtual_time),
                 disk=self.disk,
                 on_failure=self._recording_failed,
             )
