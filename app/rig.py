@@ -208,6 +208,7 @@ class Rig:
     simulated_generator: SimulatedGenerator | None = None  # for fault injection
     simulated_coils: SimulatedCoilOutput | None = None  # for fault injection
     simulated_daqmx: SimulatedDaqmx | None = None  # the coils' device, on the daqmx-grpc path
+    simulated_camera: SimulatedCamera | None = None  # for what its frames show (the truth)
     _closers: contextlib.ExitStack = field(default_factory=contextlib.ExitStack)
 
     def close(self) -> None:
@@ -281,10 +282,13 @@ def assemble(
     except BaseException:
         opened.close()
         raise
-    simulated_coils = output if isinstance(output, SimulatedCoilOutput) else None
     return Rig(
-        config, coils, generator, camera, twin, simulated_generator, simulated_coils, daqmx, opened
-    )
+        config, coils, generator, camera, twin, simulated_generator,
+        simulated_coils=output if isinstance(output, SimulatedCoilOutput) else None,
+        simulated_daqmx=daqmx,
+        simulated_camera=camera if isinstance(camera, SimulatedCamera) else None,
+        _closers=opened,
+    )  # fmt: skip
 
 
 def _amplifiers(config: RigConfig) -> tuple[AmplifierModel, AmplifierModel, AmplifierModel]:
@@ -392,6 +396,8 @@ def _camera(
         seed=config.seed,
         before_frame=_before_frame(_transducer_feed(config, twin, generator), coil_feed),
         pace=pace,
+        sensor=None if c.model == "generic" else SENSORS[c.model],
+        sensor_offset_px=c.sensor_offset_px,
     )
 
 

@@ -25,8 +25,10 @@ from drivers.base import (
 from drivers.sensors import Sensor
 from simulators.renderer import (
     CameraLayout,
+    Drawn,
     RenderStyle,
     SensorNoise,
+    View,
     render,
     swimmer_outline,
 )
@@ -66,6 +68,7 @@ class SimulatedCamera:
         self._to_drop = 0
         self._frozen = False
         self._disconnected = False
+        self._silhouettes: tuple[int, dict[View, Drawn]] = (-1, {})
 
     def open(self) -> CameraSettings:
         if self._disconnected:
@@ -98,7 +101,7 @@ class SimulatedCamera:
         if self._noise is None and self.style.noise_sigma > 0:
             pixels = self.layout.width_px * self.layout.height_px
             self._noise = SensorNoise(self.style.noise_sigma, pixels, self._rng)
-        image = render(
+        rendered = render(
             swimmer_outline(self.twin.config.swimmer, state),
             self.layout,
             self.style,
@@ -106,7 +109,20 @@ class SimulatedCamera:
             channel_radius_m=None if channel is None else channel.radius_m,
             noise=self._noise,
         )
-        return Frame(self._number, state.time_s, image)
+        self._silhouettes = (self._number, rendered.silhouettes)
+        return Frame(self._number, state.time_s, rendered.image)
+
+    def silhouette_centroids_mm(self, frame: int) -> dict[View, tuple[float, float]] | None:
+        """Where frame `frame` (the last grabbed) shows the swimmer's silhouette, per view it is
+        in: (x, y) in the x–y view, (x, z) in the x–z view, mm by the vision's conventions —
+        the truth the camera can see. None for any other frame."""
+        number, silhouettes = self._silhouettes
+        if number != frame:
+            return None
+        return {
+            view: self.layout.to_lab_mm(*drawn.centroid_px, view)
+            for view, drawn in silhouettes.items()
+        }
 
     def _expose(self) -> None:
         """One frame period of the world."""

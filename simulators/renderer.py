@@ -28,6 +28,7 @@ from simulators.twin.geometry import Swimmer
 from simulators.twin.twin import TwinState
 
 View = Literal["xy", "xz"]
+VIEWS: tuple[View, View] = ("xy", "xz")
 FloatArray = NDArray[np.float64]
 
 
@@ -131,6 +132,13 @@ class CameraLayout:
         row = lateral * sign / scale_m + 0.5 * (region.height - 1) + region.y
         return np.column_stack([column, row])
 
+    def to_lab_mm(self, column_px: float, row_px: float, view: View) -> tuple[float, float]:
+        """(x, y) or (x, z) in mm of a point of a view's region (its own pixels), as the
+        vision's conventions read it (`app.loop.vision.combine`)."""
+        region, sign = self.region(view), self.y_sign if view == "xy" else self.z_sign
+        lateral_mm = (row_px - 0.5 * (region.height - 1)) * self.mm_per_px * sign
+        return self.x_origin_mm + column_px * self.mm_per_px, lateral_mm
+
 
 @dataclass(frozen=True)
 class RenderStyle:
@@ -181,6 +189,9 @@ class Drawn:
     column: int  # the box's first column and row in the region
     row: int
     coverage: NDArray[np.float32]
+    # the silhouette's centroid (column, row) in the region: what a camera can see of where
+    # the swimmer is (its centre of mass lies elsewhere, nearer the heavy head)
+    centroid_px: tuple[float, float]
 
 
 def coverage(outline: Outline, layout: CameraLayout, view: View) -> Drawn | None:
@@ -188,7 +199,7 @@ def coverage(outline: Outline, layout: CameraLayout, view: View) -> Drawn | None
     (every pixel outside the box: none); None when it is out of the region's view."""
     region = layout.region(view)
     lateral_axis, sign = (1, layout.y_sign) if view == "xy" else (2, layout.z_sign)
-    column, row, values = silhouette.in_view(
+    column, row, values, centroid_column, centroid_row = silhouette.in_view(
         outline.centreline_m,
         _NO_RIMS if outline.head_rims_m is None else outline.head_rims_m,
         outline.filament_radius_m,
@@ -199,7 +210,7 @@ def coverage(outline: Outline, layout: CameraLayout, view: View) -> Drawn | None
         region.width,
         region.height,
     )
-    return Drawn(column, row, values) if values.size else None
+    return Drawn(column, row, values, (centroid_column, centroid_row)) if values.size else None
 
 
 _NO_RIMS = np.empty((0, 3))
@@ -310,6 +321,14 @@ class Change:
         return slice(self.row, self.row + height), slice(self.column, self.column + width)
 
 
+@dataclass(frozen=True)
+class Rendered:
+    """A frame, and the swimmer's silhouette in each view it is in (what drew it)."""
+
+    image: NDArray[np.uint8]
+    silhouettes: dict[View, Drawn]
+
+
 def render(
     outline: Outline,
     layout: CameraLayout,
@@ -317,8 +336,9 @@ def render(
     rng: np.random.Generator,
     channel_radius_m: float | None = None,
     noise: SensorNoise | None = None,
-) -> NDArray[np.uint8]:
-    """The frame: the shared scene, changed only around the swimmer. Blur and light are
+) -> Rendered:
+    """The frame, with the silhouettes that drew it: the shared scene, changed only around
+    the swimmer. Blur and light are
     linear, so the swimmer's change (and its shadow's) is lit and blurred on its own, in a
     window twice the blur's reach around it, whose edges the blur then sees as the zeros they
     are: the frame is the one a whole-image composition makes (to float rounding). The
@@ -331,7 +351,12 @@ def render(
         noise = noise or SensorNoise(style.noise_sigma, pixels, rng, frames=1)
         grain = noise.frame(shared.blurred.shape, rng)
     image = shared.grey.copy() if grain is None else _grey(shared.blurred, grain)
-    changes = [c for view in ("xy", "xz") if (c := _change(outline, layout, style, shared, view))]
+    drawn: dict[View, Drawn] = {}
+    changes = []
+    for view in VIEWS:
+        if (silhouette_in_view := coverage(outline, layout, view)) is not None:
+            drawn[view] = silhouette_in_view
+            changes.append(_change(silhouette_in_view, layout, style, shared, view))
     for change in changes:
         rows, columns = change.window()
         values = shared.blurred[rows, columns] + change.values
@@ -339,20 +364,17 @@ def render(
             if other is not change:
                 _add_overlap(values, change, other)
         image[rows, columns] = _grey(values, None if grain is None else grain[rows, columns])
-    return image
+    return Rendered(image, drawn)
 
 
 def _change(
-    outline: Outline, layout: CameraLayout, style: RenderStyle, shared: Scene, view: View
-) -> Change | None:
+    drawn: Drawn, layout: CameraLayout, style: RenderStyle, shared: Scene, view: View
+) -> Change:
     """The swimmer's change to one view: its silhouette (and shadow) over the unlit scene,
-    lit, blurred, placed in the whole image; None when it is out of the view. Where the
-    silhouette covers a fraction c of a pixel, the unlit pixel u becomes u + (swimmer − u)·c;
-    its shadow darkens what the silhouette leaves uncovered."""
+    lit, blurred, placed in the whole image. Where the silhouette covers a fraction c of a
+    pixel, the unlit pixel u becomes u + (swimmer − u)·c; its shadow darkens what the
+    silhouette leaves uncovered."""
     region = layout.region(view)
-    drawn = coverage(outline, layout, view)
-    if drawn is None:
-        return None
     height, width = drawn.coverage.shape
     shadow_sigma_px = 3.0
     margin = 0

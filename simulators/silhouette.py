@@ -164,13 +164,14 @@ def in_view(
     x_origin_m: float,
     width: int,
     height: int,
-) -> tuple[int, int, NDArray[np.float32]]:
+) -> tuple[int, int, NDArray[np.float32], float, float]:
     """The swimmer's coverage in one view's region of `width` × `height` pixels: the lab's x
     along the columns (from `x_origin_m`), the `lateral_axis` (1: y, 2: z) times its sign down
     the rows from the middle one, `scale_m` per pixel. The tube of `radius_m` about the
     centreline (n, 3) and the hull of the head's rims (m, 3; m = 0: none), sampled in their
-    box (2 px of margin) clipped to the region: (box column, box row, coverage), the coverage
-    (0, 0) when the swimmer is out of the region."""
+    box (2 px of margin) clipped to the region: (box column, box row, coverage, and the
+    coverage's centroid column and row in the region), the coverage (0, 0) when the swimmer
+    is out of the region."""
     middle = 0.5 * (height - 1)
 
     def project(points_m: FloatArray) -> FloatArray:
@@ -190,12 +191,28 @@ def in_view(
     right = min(width, math.ceil(high[0] + radius_px + 2))
     bottom = min(height, math.ceil(high[1] + radius_px + 2))
     if right <= column or bottom <= row:
-        return column, row, np.zeros((0, 0), np.float32)
+        return column, row, np.zeros((0, 0), np.float32), math.nan, math.nan
     path[:, 0] -= column
     path[:, 1] -= row
     head[:, 0] -= column
     head[:, 1] -= row
-    return column, row, coverage(path, radius_px, head, right - column, bottom - row)
+    values = coverage(path, radius_px, head, right - column, bottom - row)
+    centroid_column, centroid_row = _centroid_px(values)
+    return column, row, values, column + centroid_column, row + centroid_row
+
+
+@inline_kernel
+def _centroid_px(values: NDArray[np.float32]) -> tuple[float, float]:
+    """The coverage-weighted centroid (column, row) of a box's pixels, in the box."""
+    total = column_sum = row_sum = 0.0
+    for r in range(values.shape[0]):
+        for c in range(values.shape[1]):
+            total += values[r, c]
+            column_sum += c * values[r, c]
+            row_sum += r * values[r, c]
+    if total == 0.0:
+        return math.nan, math.nan
+    return column_sum / total, row_sum / total
 
 
 @inline_kernel

@@ -466,6 +466,9 @@ class Engine:
             px, py, pz = (float(v) / MM for v in state.position_m)
             ax, ay, az = (float(v) for v in state.axis)
             truth_position, truth_axis = (px, py, pz), (ax, ay, az)
+        seen_truth = {}
+        if self.rig.simulated_camera is not None:
+            seen_truth = self.rig.simulated_camera.silhouette_centroids_mm(self.frame) or {}
         target = threshold = None
         if self._reference is not None and self.mode in STEERING_MODES:
             target, threshold = self._reference.at(self.time_s), self._threshold_mm
@@ -483,8 +486,10 @@ class Engine:
             transducer=self._transducer,
             fault=self.fault,
             loop_latency_s=latency_s,
-            truth_position_mm=truth_position,
+            truth_com_mm=truth_position,
             truth_axis=truth_axis,
+            truth_silhouette_xy_mm=seen_truth.get("xy"),
+            truth_silhouette_xz_mm=seen_truth.get("xz"),
             image=image,
         )
         self.last = snapshot

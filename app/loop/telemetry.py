@@ -44,8 +44,13 @@ class Snapshot:
     transducer: GeneratorSettings | None  # the waveform in force while ACOUSTIC, else None
     fault: str | None
     loop_latency_s: float  # frame in hand → coil command written
-    truth_position_mm: Vector | None = None  # simulation: the twin's centre of mass
-    truth_axis: Vector | None = None  # simulation: the swimmer's axis, tail → head
+    # simulation's truths: the twin's centre of mass, and the swimmer's axis (tail → head)
+    truth_com_mm: Vector | None = None
+    truth_axis: Vector | None = None
+    # what the camera can see: the silhouette's centroid in each view, (x, y) and (x, z) —
+    # 1.4 mm from the centre of mass along the printed swimmer, which is heavy at its head
+    truth_silhouette_xy_mm: tuple[float, float] | None = None
+    truth_silhouette_xz_mm: tuple[float, float] | None = None
     image: NDArray[np.uint8] | None = field(default=None, repr=False, compare=False)  # the frame
 
 

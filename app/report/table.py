@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,7 +37,10 @@ class RunTable:
     error_mm: FloatArray | None = None
     field_mt: FloatArray | None = None
     frequency_hz: FloatArray | None = None
-    truth_mm: FloatArray | None = None  # the twin's centre of mass (simulated runs)
+    truth_com_mm: FloatArray | None = None  # simulated runs: the twin's centre of mass
+    # simulated runs: where the camera sees the silhouette (its centroids' x averaged over the
+    # two views, y and z from each), the estimate perfect vision would make
+    truth_seen_mm: FloatArray | None = None
     x_disagreement_mm: FloatArray | None = None
     header: dict[str, Any] = field(default_factory=dict)  # run.json
     events: list[dict[str, Any]] = field(default_factory=list)  # events.jsonl
@@ -103,11 +107,29 @@ def load_run(source: Path) -> RunTable:
         error_mm=triple("error_"),
         field_mt=floats("field_mt") if "field_mt" in columns else None,
         frequency_hz=floats("frequency_hz") if "frequency_hz" in columns else None,
-        truth_mm=triple("truth_"),
+        truth_com_mm=triple("truth_com_") if "truth_com_x_mm" in columns else triple("truth_"),
+        truth_seen_mm=_seen(rows, columns, floats),
         x_disagreement_mm=floats("x_disagreement_mm") if "x_disagreement_mm" in columns else None,
         header=header,
         events=events,
     )
+
+
+SILHOUETTE_COLUMNS = (
+    "truth_silhouette_xy_x_mm", "truth_silhouette_xz_x_mm",
+    "truth_silhouette_xy_y_mm", "truth_silhouette_xz_z_mm",
+)  # fmt: skip
+
+
+def _seen(
+    rows: list[dict[str, str]], columns: set[str], floats: Callable[[str], FloatArray]
+) -> FloatArray | None:
+    """The silhouettes' truth as a position (tables from before it was recorded: None)."""
+    if not set(SILHOUETTE_COLUMNS) <= columns:
+        return None
+    x_xy, x_xz, y, z = (floats(name) for name in SILHOUETTE_COLUMNS)
+    seen = np.column_stack([0.5 * (x_xy + x_xz), y, z])
+    return None if np.isnan(seen).all() else seen
 
 
 def _json(path: Path) -> dict[str, Any]:

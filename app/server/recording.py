@@ -76,9 +76,13 @@ TELEMETRY_COLUMNS = [
     "coil_z_a",
     "transducer_on",
     "loop_latency_ms",
-    "truth_x_mm",
-    "truth_y_mm",
-    "truth_z_mm",
+    "truth_com_x_mm",  # simulation: the twin's centre of mass
+    "truth_com_y_mm",
+    "truth_com_z_mm",
+    "truth_silhouette_xy_x_mm",  # simulation: the silhouette's centroid the camera sees, x–y
+    "truth_silhouette_xy_y_mm",
+    "truth_silhouette_xz_x_mm",  # and in the x–z view
+    "truth_silhouette_xz_z_mm",
     "x_disagreement_mm",  # x seen directly minus x seen in the mirror
     "video_frame",  # its index in the run's video (segments in order); empty: not in it
 ]
@@ -149,7 +153,9 @@ def telemetry_row(s: Snapshot, video_frame: int | None) -> list[str]:
     position = (e.position_mm if e is not None else None) or (None, None, None)
     target = s.target_mm or (None, None, None)
     error = s.error_mm or (None, None, None)
-    truth = s.truth_position_mm or (None, None, None)
+    truth = s.truth_com_mm or (None, None, None)
+    seen_xy = s.truth_silhouette_xy_mm or (None, None)
+    seen_xz = s.truth_silhouette_xz_mm or (None, None)
     f = s.field_command
     values = [
         s.frame,
@@ -167,6 +173,8 @@ def telemetry_row(s: Snapshot, video_frame: int | None) -> list[str]:
         int(s.transducer is not None),
         s.loop_latency_s * 1e3,
         *truth,
+        *seen_xy,
+        *seen_xz,
         None if e is None else e.x_disagreement_mm,
         video_frame,
     ]

@@ -73,7 +73,7 @@ def test_initialize_reaches_a_target_from_a_random_start(seed):
     reached = next(e for e in events if e.detail.get("reason") == "target reached")
     assert 0.0 < reached.detail["time_to_target_s"] < 30.0
     # the twin's truth: laterally, its centre of mass is on the silhouette's axis line
-    lateral_error_mm = np.subtract(last.truth_position_mm[1:], target_mm[1:])
+    lateral_error_mm = np.subtract(last.truth_com_mm[1:], target_mm[1:])
     assert np.all(np.abs(lateral_error_mm) <= 0.1 + 0.03)
 
 
@@ -91,7 +91,7 @@ def path_radius_about_the_axis_mm(kp_per_mm: float) -> float:
         engine.submit(Initialize(FixedTarget((16.0, 0.0, 0.0)), timeout_s=30.0))
         snapshots = run(engine, 8.0)  # rising through the view, about two turns of the swirl
     assert all(s.mode == Mode.INITIALIZE for s in snapshots)
-    late = np.array([s.truth_position_mm for s in snapshots if s.time_s > 3.0])
+    late = np.array([s.truth_com_mm for s in snapshots if s.time_s > 3.0])
     return float(np.hypot(late[:, 1], late[:, 2]).mean())
 
 
@@ -113,7 +113,7 @@ def test_a_slow_sinusoidal_z_reference_is_tracked_within_0_05_mm_rms():
         snapshots = run(engine, 30.0)
     tracked = [s for s in snapshots if s.mode == Mode.START]
     assert len(tracked) > 0.9 * len(snapshots)
-    truth_z = np.array([s.truth_position_mm[2] for s in tracked])
+    truth_z = np.array([s.truth_com_mm[2] for s in tracked])
     wanted_z = np.array([reference.at(s.time_s)[2] for s in tracked])
     assert np.ptp(wanted_z) > 0.39  # the reference went through its whole swing
     assert np.sqrt(np.mean((truth_z - wanted_z) ** 2)) <= 0.05
@@ -128,7 +128,7 @@ def test_hover_at_f_hover_drifts_less_than_0_2_mm_in_10_s():
         engine.submit(Start())
         snapshots = run(engine, 10.0)
     assert all(s.mode == Mode.START for s in snapshots)
-    x_mm = np.array([s.truth_position_mm[0] for s in snapshots])
+    x_mm = np.array([s.truth_com_mm[0] for s in snapshots])
     assert np.max(np.abs(x_mm - x_mm[0])) <= 0.2
 
 

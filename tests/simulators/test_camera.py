@@ -174,7 +174,7 @@ def test_the_frame_changed_around_the_swimmer_is_the_whole_images(position, axis
     twin = Twin(config, position_m=position, orientation=axis_angle_quaternion(axis, angle))
     outline = swimmer_outline(config.swimmer, twin.state)
     layout = CameraLayout()
-    fast = render(outline, layout, style, np.random.default_rng(0), 1.5e-3).astype(float)
+    fast = render(outline, layout, style, np.random.default_rng(0), 1.5e-3).image.astype(float)
     slow = whole_image(outline, layout, style, 1.5e-3)
     assert np.abs(fast - slow).max() <= 1
     assert np.mean(fast != slow) < 1e-3

@@ -54,11 +54,14 @@ def test_a_view_samples_its_projection_clipped_to_the_region():
     scale_m = 2.0**-16  # about 15 µm a pixel, and every coordinate below exact in it
     line_m = np.array([[-20.0, 0.0, 30.0], [40.0, 0.0, 30.0]]) * scale_m  # z = 30 px
     no_head = np.empty((0, 3))
-    column, row, values = in_view(line_m, no_head, 5 * scale_m, 2, -1.0, scale_m, 0.0, 50, 81)
+    column, row, values, *centroid = in_view(
+        line_m, no_head, 5 * scale_m, 2, -1.0, scale_m, 0.0, 50, 81
+    )
     assert (column, row) == (0, 40 - 30 - 5 - 2)  # flipped: above the middle row
     assert values.shape == (2 * (5 + 2), 40 + 5 + 2)  # from the region's first column
     # the band from the first pixel's left edge (−0.5) to the end, and the end's half disc
     assert values.sum() == pytest.approx(2 * 5 * 40.5 + math.pi * 25 / 2, rel=5e-3)
+    assert centroid[1] == pytest.approx(10.0, abs=1e-9)  # the row it lies on, by symmetry
     moved_m = line_m + np.array([0.0, 0.0, 60 * scale_m])
-    _, _, outside = in_view(moved_m, no_head, 5 * scale_m, 2, -1.0, scale_m, 0.0, 50, 81)
+    _, _, outside, *_ = in_view(moved_m, no_head, 5 * scale_m, 2, -1.0, scale_m, 0.0, 50, 81)
     assert outside.shape == (0, 0)

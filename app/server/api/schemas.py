@@ -214,7 +214,8 @@ def telemetry_json(s: Snapshot) -> dict[str, Any]:
         "transducer": transducer,
         "fault": s.fault,
         "loop_latency_ms": s.loop_latency_s * 1e3,
-        "truth_position_mm": s.truth_position_mm,
+        "truth_com_mm": s.truth_com_mm,
+        "truth_silhouette_mm": {"xy": s.truth_silhouette_xy_mm, "xz": s.truth_silhouette_xz_mm},
     }
 
 

@@ -68,7 +68,7 @@ def mean_truth_velocity_mm_s(table, start_s: float, end_s: float) -> float:
     """The centre of mass's velocity over [start, end]: the least-squares line through its
     every frame (it does not wobble, as the silhouette's centroid does)."""
     inside = (table.time_s >= start_s - 1e-9) & (table.time_s <= end_s + 1e-9)
-    return float(np.polyfit(table.time_s[inside], table.truth_mm[inside, 0], 1)[0])
+    return float(np.polyfit(table.time_s[inside], table.truth_com_mm[inside, 0], 1)[0])
 
 
 def test_delta_v_force_and_the_v2_law_against_the_twins_truth(recorded):
