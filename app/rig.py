@@ -224,7 +224,7 @@ class Rig:
 
 def assemble(
     config: RigConfig,
-    pace: Callable[[float], None] | None = None,
+    pace: Callable[[float], float] | None = None,
     after_coil_write: Callable[[], None] | None = None,
 ) -> Rig:
     """Open every instrument, guarded; on any failure, close what was opened and re-raise.
@@ -370,7 +370,7 @@ def _camera(
     twin: Twin | None,
     generator: SimulatedGenerator | None,
     coil_feed: TwinFeed | None,
-    pace: Callable[[float], None] | None,
+    pace: Callable[[float], float] | None,
 ) -> Camera:
     c = config.camera
     if c.backend == "opencv":

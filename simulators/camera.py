@@ -3,7 +3,10 @@
 This is where simulated time moves. Before each frame it calls `before_frame(t)` (the rig uses
 it to hand the twin the transducer's state), then advances the twin, then renders. With
 `pace=None` frames come as fast as the CPU allows (virtual time, deterministic for a seed);
-a `pace(t)` that sleeps until the frame's due time runs it at the frame rate.
+a `pace(t)` that sleeps until the frame's due time (and returns how late it already was) runs
+it at the frame rate. Then, as the real camera with pylon's default ten buffers, a reader more
+than BUFFER_FRAMES frames behind loses the frames it could not hold: their time passes and
+their numbers are skipped (`frames_lost` counts them).
 
 Faults, for reliability tests: `drop_frames(n)` loses the next n frames (their numbers and
 time pass), `freeze()` makes grabs time out, `disconnect()` makes them fail, `restore()`.
@@ -34,6 +37,8 @@ from simulators.renderer import (
 )
 from simulators.twin.twin import Twin
 
+BUFFER_FRAMES = 10  # pylon's MaxNumBuffer default: frames held for a reader that is late
+
 
 class SimulatedCamera:
     def __init__(
@@ -45,7 +50,7 @@ class SimulatedCamera:
         fps: float = 30.0,
         seed: int = 0,
         before_frame: Callable[[float], None] | None = None,
-        pace: Callable[[float], None] | None = None,
+        pace: Callable[[float], float] | None = None,
         sensor: Sensor | None = None,
         sensor_offset_px: tuple[int, int] = (0, 0),
     ) -> None:
@@ -69,6 +74,7 @@ class SimulatedCamera:
         self._frozen = False
         self._disconnected = False
         self._silhouettes: tuple[int, dict[View, Drawn]] = (-1, {})
+        self.frames_lost = 0  # to a reader more than BUFFER_FRAMES behind (paced)
 
     def open(self) -> CameraSettings:
         if self._disconnected:
@@ -92,7 +98,10 @@ class SimulatedCamera:
         if self._frozen:
             raise InstrumentTimeoutError(f"no frame from the simulated camera in {timeout_s} s")
         while True:
-            self._expose()
+            late_s = self._expose()
+            if late_s > BUFFER_FRAMES / self.fps:  # no buffer left for it: lost
+                self.frames_lost += 1
+                continue
             if self._to_drop == 0:
                 break
             self._to_drop -= 1
@@ -124,15 +133,15 @@ class SimulatedCamera:
             for view, drawn in silhouettes.items()
         }
 
-    def _expose(self) -> None:
-        """One frame period of the world."""
+    def _expose(self) -> float:
+        """One frame period of the world; how late its reader is (s, on the wall clock)."""
         start_s = self.twin.time_s
         if self._before_frame is not None:
             self._before_frame(start_s)
-        if self._pace is not None:
-            self._pace(start_s + 1.0 / self.fps)
+        late_s = 0.0 if self._pace is None else self._pace(start_s + 1.0 / self.fps)
         self.twin.advance(1.0 / self.fps)
         self._number += 1
+        return late_s
 
     # --- faults ----------------------------------------------------------------------------
 

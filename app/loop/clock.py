@@ -13,15 +13,18 @@ import time
 
 class WallClock:
     """pace(due_s): sleep until `due_s` of simulated time has passed on the wall clock since
-    the first call. A frame that is already late is not waited for."""
+    the first call, and say how late that already was (s; 0 when it waited). A frame that is
+    already late is not waited for."""
 
     def __init__(self) -> None:
         self._origin: float | None = None
 
-    def __call__(self, due_s: float) -> None:
+    def __call__(self, due_s: float) -> float:
         now = time.monotonic()
         if self._origin is None:
             self._origin = now - due_s
         delay = self._origin + due_s - now
         if delay > 0:
             time.sleep(delay)
+            return 0.0
+        return -delay

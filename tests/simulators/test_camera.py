@@ -197,3 +197,29 @@ def test_sensor_noise_is_white_and_new_in_every_frame():
     for a, b in itertools.pairwise(frames):
         assert (a - b).std() == pytest.approx(sigma * np.sqrt(2), rel=0.05)
         assert abs(np.corrcoef((a - 235).ravel(), (b - 235).ravel())[0, 1]) < 0.02
+
+
+def test_a_reader_more_than_its_buffers_behind_loses_the_frames_beyond_them():
+    """Paced by a clock, the camera holds BUFFER_FRAMES frames for a late reader, as pylon's
+    ten buffers do; the frames beyond are lost (their time passes, their numbers skipped)."""
+    fps = 100.0
+    wall = {"now_s": 0.0}
+
+    def pace(due_s: float) -> float:  # a wall clock that moves only when the reader works
+        late_s = wall["now_s"] - due_s
+        wall["now_s"] = max(wall["now_s"], due_s)
+        return max(late_s, 0.0)
+
+    twin = Twin(TwinConfig(swimmer=printed_swimmer(), fluid=fluid("glycerol")))
+    camera = SimulatedCamera(twin, fps=fps, pace=pace)
+    camera.open()
+    first = [camera.grab().number for _ in range(5)]
+    wall["now_s"] += 25 / fps  # the reader is busy for 25 frame periods
+    late = [camera.grab() for _ in range(11)]
+    assert first == [0, 1, 2, 3, 4]
+    # frames 5 … 18 were more than 10 periods late: lost; 19 on were held for the reader
+    assert camera.frames_lost == 14
+    assert [f.number for f in late] == list(range(19, 30))
+    assert late[0].timestamp_s == pytest.approx(20 / fps)  # the world went on meanwhile
+    assert camera.grab().number == 30  # caught up: none lost
+    assert camera.frames_lost == 14
