@@ -17,7 +17,7 @@ def register(commands: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from app.bench import run_all  # every bench's imports: only for this command
+    from app.bench.suite import run_all  # every bench's imports: only for this command
 
     print_json(run_all(quick=args.quick))
     return 0

@@ -18,7 +18,7 @@ import pytest
 from playwright.sync_api import Browser, ConsoleMessage, Page, Route, sync_playwright
 from playwright.sync_api import Error as PlaywrightError
 
-from app.bench_panel import CHROMIUM, launch
+from app.bench.panel import CHROMIUM, launch
 from tests import artifacts
 from tests.servers import free_port, start_server, stop_server
 

@@ -8,7 +8,7 @@ import time
 import pytest
 from starlette.websockets import WebSocketDisconnect
 
-from app.bench_server import rss_growth_after_campaigns, serving
+from app.bench.server import rss_growth_after_campaigns, serving
 from app.config import RigConfig, load_config
 from app.loop.engine import Engine
 from app.rig import assemble

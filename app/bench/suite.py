@@ -8,15 +8,15 @@
 - the same helix sphere by sphere through `osaft` (Hasegawa & Yosioka 1969), the reference
   implementation, measured in the same run; its answer is compared with ours as a check that
   both computed the same thing.
-- the closed loop (`app.bench_loop`): vision per frame, loop latency and rate.
-- the coils through nidaqmx over gRPC (`app.bench_daqmx`): a write's round trip, loop latency.
-- the server (`app.bench_server`): frame rate with 20 WebSocket clients, `GET /state` latency.
-- the browser panel (`app.bench_panel`): frames and redraws a page sustains, the engine's rate
+- the closed loop (`app.bench.loop`): vision per frame, loop latency and rate.
+- the coils through nidaqmx over gRPC (`app.bench.daqmx`): a write's round trip, loop latency.
+- the server (`app.bench.server`): frame rate with 20 WebSocket clients, `GET /state` latency.
+- the browser panel (`app.bench.panel`): frames and redraws a page sustains, the engine's rate
   with three panels open.
-- the supervisor (`app.bench_supervisor`): kill -9 of the server, and SIGTERM, to both outputs
+- the supervisor (`app.bench.supervisor`): kill -9 of the server, and SIGTERM, to both outputs
   safe.
-- reports (`app.bench_report`): `helixlab report` of a 10-minute run.
-- sweeps (`app.bench_sweep`): points per minute on Dask, 1 worker and 2.
+- reports (`app.bench.report`): `helixlab report` of a 10-minute run.
+- sweeps (`app.bench.sweep`): points per minute on Dask, 1 worker and 2.
 """
 
 from __future__ import annotations
@@ -29,15 +29,13 @@ from typing import Any
 
 import numpy as np
 
-from app import (
-    bench_daqmx,
-    bench_loop,
-    bench_panel,
-    bench_report,
-    bench_server,
-    bench_supervisor,
-    bench_sweep,
-)
+from app.bench import daqmx as bench_daqmx
+from app.bench import loop as bench_loop
+from app.bench import panel as bench_panel
+from app.bench import report as bench_report
+from app.bench import server as bench_server
+from app.bench import supervisor as bench_supervisor
+from app.bench import sweep as bench_sweep
 from simulators.twin.acoustics import AcousticField, Burst, attenuation_np_m
 from simulators.twin.chain import acoustic_load, helix_chain
 from simulators.twin.channel import Channel

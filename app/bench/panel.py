@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from app.bench_server import frame_rate, serving
+from app.bench.server import frame_rate, serving
 
 if TYPE_CHECKING:
     from playwright.sync_api import Browser, Page, Playwright

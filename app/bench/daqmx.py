@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 from nidaqmx.constants import AcquisitionType, FillMode
 
-from app.bench_loop import loop_latency
+from app.bench.loop import loop_latency
 from app.config import RigConfig
 from drivers.nidaq import grpc_task_factory
 from simulators.daqmx_grpc.device import SimulatedDaqmx
