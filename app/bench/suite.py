@@ -9,6 +9,8 @@
   implementation, measured in the same run; its answer is compared with ours as a check that
   both computed the same thing.
 - the closed loop (`app.bench.loop`): vision per frame, loop latency and rate.
+- the camera's rates (`app.bench.rates`): the thesis rig's loop at 30, 75 and 143 fps on the
+  wall clock, recording: latency, frames lost, the recording's MB/s.
 - the coils through nidaqmx over gRPC (`app.bench.daqmx`): a write's round trip, loop latency.
 - the server (`app.bench.server`): frame rate with 20 WebSocket clients, `GET /state` latency.
 - the browser panel (`app.bench.panel`): frames and redraws a page sustains, the engine's rate
@@ -32,6 +34,7 @@ import numpy as np
 from app.bench import daqmx as bench_daqmx
 from app.bench import loop as bench_loop
 from app.bench import panel as bench_panel
+from app.bench import rates as bench_rates
 from app.bench import report as bench_report
 from app.bench import server as bench_server
 from app.bench import supervisor as bench_supervisor
@@ -150,6 +153,7 @@ def run_all(quick: bool = False) -> dict[str, Any]:
     results.update(bench_loop.vision_speed(20 if quick else 200))
     results.update(bench_loop.loop_latency(1.0 if quick else 10.0))
     results.update(bench_loop.loop_rate(1.0 if quick else 10.0))
+    results.update(bench_rates.rate_benchmarks(1.0 if quick else 30.0, 0.5 if quick else 10.0))
     results.update(bench_daqmx.daqmx_benchmarks(1.0 if quick else 10.0, 20 if quick else 500))
     results.update(bench_server.server_benchmarks(1.0 if quick else 10.0))
     results.update(bench_panel.panel_benchmarks(1.0 if quick else 10.0))

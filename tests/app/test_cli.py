@@ -120,6 +120,9 @@ def test_bench_prints_the_measured_keys():
     out = run_json("bench", "--quick")
     for key in ("twin_real_time_factor", "force_eval_us", "force_speedup_vs_osaft"):
         assert out[key] > 0
+    for rate in ("30fps", "75fps", "143fps"):  # the thesis rig at the camera's rates, recording
+        assert out[f"recording_mb_per_s_{rate}"] > 0
+        assert isinstance(out[f"frames_dropped_{rate}"], int)
     # Both implementations computed the same force, so the ratio compares like with like.
     assert out["force_relative_difference_vs_osaft"] < 1e-6
 
