@@ -1,11 +1,13 @@
-"""The thesis' acoustic rig (`config/thesis-rig.toml`) on the twin, against what the thesis saw
-(§5.5): the printed swimmer hovers at f_m ≈ 18 Hz in puller mode, falls at 3 Hz, slows as its
-glycerine thins over half an hour, and hangs head down.
+"""The thesis' rigs on the twin, against what the thesis saw. Its acoustic rig
+(`config/thesis-rig.toml`, §5.5): the printed swimmer hovers at f_m ≈ 18 Hz in puller mode,
+falls at 3 Hz, slows as its glycerine thins over half an hour, and hangs head down.
 
-One thing the thesis says cannot hold with the rest: a rise at 10 Hz. Below step-out the
-swimmer advances a fixed distance per turn, so its speed is linear in the rate (checked here to
-2 %) and a swimmer that hovers at 18 Hz falls at every rate below it. The drift is therefore
-checked on a rise at the preset's f_up (24 Hz), and at 10 Hz as the faster fall it makes.
+A rise at 10 Hz cannot hold in that rig: below step-out the swimmer advances a fixed distance
+per turn, so its speed is linear in the rate (checked here to 2 %) and a swimmer that hovers at
+18 Hz falls at every rate below it. The thesis steered at 10 Hz in its control experiments
+(Chapter 3), in a more viscous glycerol: that is the simulated default rig, where the swimmer
+rises at 10 Hz, and where the half-hour drift is checked on that rise. In the acoustic rig it
+is checked on the rise at the preset's f_up (24 Hz), and at 10 Hz as the faster fall it makes.
 """
 
 import dataclasses
@@ -15,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.config import load_config
+from app.config import RigConfig, load_config
 from app.loop.field import rotation_frequency_hz
 from app.rig import start_orientation, twin_config
 from simulators.twin.coils import rotating_field_currents
@@ -115,3 +117,26 @@ def test_it_hangs_head_down_and_turns_back_to_it():
     unbounded = Twin(dataclasses.replace(twin_config(PRESET), channel=None), orientation=nearly_up)
     unbounded.advance(2.0)  # no current: sinking, and turning over (a 3 mm channel forbids it)
     assert unbounded.state.axis[0] < -math.cos(math.radians(2.0))
+
+
+def test_the_steering_rigs_rise_at_10_hz_slows_as_its_glycerol_thins():
+    """The default rig (the control experiments': pure glycerol, pusher, head up): it rises at
+    10 Hz, and half an hour's drift slows the rise by the faster sinking alone."""
+    steering = RigConfig()
+    speeds = []
+    for warmer_c in (0.0, THIRTY_MINUTES_C):
+        swimmer = Twin(twin_config(steering), seed=1)
+        swimmer.set_fluid_temperature(swimmer.config.fluid.temperature_c + warmer_c)
+        frequency_hz = rotation_frequency_hz(10.0, "pusher", "right")
+        coils = swimmer.config.coils
+        swimmer.set_coil_currents(rotating_field_currents(coils, 5 * MM, frequency_hz))
+        swimmer.advance(0.2)
+        start_m = swimmer.state.position_m[0]
+        swimmer.advance(1.0)
+        speeds.append((swimmer.state.position_m[0] - start_m) / MM)
+    before, after = speeds
+    assert before > 2.0  # mm/s: it rises, as steering at 10 Hz needs
+    assert after < before
+    hover_hz = steering.drive.f_hover_hz  # sinking, in propulsion: v_sink = u·f_hover
+    sinking = before * hover_hz / (10.0 - hover_hz)
+    assert before - after == pytest.approx(sinking * (1 / 0.918 - 1), rel=0.1)
