@@ -5,7 +5,7 @@
   which must find the same centroid.
 - loop latency: frame in hand → coil command written, the simulated rig paced by the wall
   clock at 30 fps, hovering (START).
-- loop rate: the same loop in virtual time, as fast as the CPU allows.
+- loop rate: the same loop in virtual time, as fast as the CPU allows (the median of 3 runs).
 """
 
 from __future__ import annotations
@@ -133,15 +133,24 @@ def loop_latency(
     }
 
 
-def loop_rate(seconds: float) -> dict[str, float]:
-    """Frames per second of the whole loop in virtual time (render, vision, control, twin)."""
-    with assemble(RigConfig()) as rig:
-        engine = Engine(rig)
-        engine.submit(Start())
-        engine.step()
-        frames = round(seconds * rig.config.camera.fps)
-        started = time.perf_counter()
-        for _ in range(frames):
+def loop_rate(seconds: float, repeats: int = 3) -> dict[str, float]:
+    """Frames per second of the whole loop in virtual time (render, vision, control, twin):
+    the median of `repeats` runs of `seconds` of simulated time, each on a fresh rig (this
+    machine's speed wanders by ±10 % from one run to the next), and the slowest run's."""
+    factors = []
+    for _ in range(repeats):
+        with assemble(RigConfig()) as rig:
+            engine = Engine(rig)
+            engine.submit(Start())
             engine.step()
-        wall_s = time.perf_counter() - started
-    return {"loop_virtual_time_fps": frames / wall_s, "loop_virtual_time_factor": seconds / wall_s}
+            frames = round(seconds * rig.config.camera.fps)
+            started = time.perf_counter()
+            for _ in range(frames):
+                engine.step()
+            factors.append(seconds / (time.perf_counter() - started))
+    fps = RigConfig().camera.fps
+    return {
+        "loop_virtual_time_fps": statistics.median(factors) * fps,
+        "loop_virtual_time_factor": statistics.median(factors),
+        "loop_virtual_time_factor_slowest": min(factors),
+    }
