@@ -5,7 +5,7 @@
   which must find the same centroid.
 - loop latency: frame in hand → coil command written, the simulated rig paced by the wall
   clock at 30 fps, hovering (START).
-- loop rate: the same loop in virtual time, as fast as the CPU allows (the median of 3 runs).
+- loop rate: the same loop in virtual time, as fast as one core allows (the median of 3 runs).
 """
 
 from __future__ import annotations
@@ -136,18 +136,24 @@ def loop_latency(
 def loop_rate(seconds: float, repeats: int = 3) -> dict[str, float]:
     """Frames per second of the whole loop in virtual time (render, vision, control, twin):
     the median of `repeats` runs of `seconds` of simulated time, each on a fresh rig (this
-    machine's speed wanders by ±10 % from one run to the next), and the slowest run's."""
+    machine's speed wanders by ±10 % from one run to the next), and the slowest run's. On one
+    core: OpenCV on one thread (on two, its small images gain nothing and use 1.45 cores)."""
     factors = []
-    for _ in range(repeats):
-        with assemble(RigConfig()) as rig:
-            engine = Engine(rig)
-            engine.submit(Start())
-            engine.step()
-            frames = round(seconds * rig.config.camera.fps)
-            started = time.perf_counter()
-            for _ in range(frames):
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        for _ in range(repeats):
+            with assemble(RigConfig()) as rig:
+                engine = Engine(rig)
+                engine.submit(Start())
                 engine.step()
-            factors.append(seconds / (time.perf_counter() - started))
+                frames = round(seconds * rig.config.camera.fps)
+                started = time.perf_counter()
+                for _ in range(frames):
+                    engine.step()
+                factors.append(seconds / (time.perf_counter() - started))
+    finally:
+        cv2.setNumThreads(threads)
     fps = RigConfig().camera.fps
     return {
         "loop_virtual_time_fps": statistics.median(factors) * fps,
