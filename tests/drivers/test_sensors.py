@@ -27,7 +27,11 @@ def test_the_data_sheets_modes_are_readable_and_no_faster():
 def test_the_simulated_camera_refuses_a_rate_its_sensor_cannot_read():
     twin = Twin(TwinConfig(swimmer=printed_swimmer(), fluid=fluid("glycerol")))
     full = CameraLayout(width_px=2448, height_px=2048)
-    SimulatedCamera(twin, full, fps=75.0, sensor=BASLER).open()
+    camera = SimulatedCamera(twin, full, fps=75.0, sensor=BASLER)
+    camera.open()
+    frame = camera.grab()  # the full frame, at its full rate
+    assert frame.image.shape == (2048, 2448)
+    assert frame.timestamp_s == pytest.approx(1 / 75.0)
     with pytest.raises(InstrumentError, match=r"2048 rows at up to 75\.41 fps, not 143"):
         SimulatedCamera(twin, full, fps=143.0, sensor=BASLER).open()
 
