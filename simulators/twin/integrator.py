@@ -257,19 +257,17 @@ def _rk4(
         y[i] /= norm
 
 
-@kernel
-def _norm(v: FloatArray) -> float:
-    return math.sqrt(float(np.sum(v * v)))
-
-
-@kernel
 def substeps(model: KernelModel, h: float, max_field_t: float) -> int:
     """Sub-steps per step that keep RK4 stable against the stiffest relaxation in force.
 
     `max_field_t` bounds |B| over the step (the largest field the present currents can make).
+    Plain Python: as a kernel, unboxing the model costs more than the sums, and compiling one
+    that takes the model made `advance` 10 % slower (measured, cause unknown).
     """
-    moment = _norm(model.moment_am2)
-    gravity_torque = _norm(model.buoyancy_n) * _norm(model.buoyancy_lever_m)
+    moment = float(np.linalg.norm(model.moment_am2))
+    gravity_torque = float(
+        np.linalg.norm(model.buoyancy_n) * np.linalg.norm(model.buoyancy_lever_m)
+    )
     rate = model.max_rotational_mobility * (moment * max_field_t + gravity_torque)
     if math.isfinite(model.channel_radius_m):
         rate += model.contact_stiffness_n_m * (
