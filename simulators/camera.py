@@ -30,11 +30,11 @@ from simulators.renderer import (
     CameraLayout,
     Drawn,
     RenderStyle,
-    SensorNoise,
     View,
     render,
     swimmer_outline,
 )
+from simulators.sensor_noise import SensorNoise
 from simulators.twin.twin import Twin
 
 BUFFER_FRAMES = 10  # pylon's MaxNumBuffer default: frames held for a reader that is late

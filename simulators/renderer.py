@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from drivers.base import Region
 from simulators import silhouette
+from simulators.sensor_noise import SensorNoise, with_noise
 from simulators.twin.geometry import Swimmer
 from simulators.twin.twin import TwinState
 
@@ -264,33 +265,9 @@ def scene(layout: CameraLayout, style: RenderStyle, channel_radius_m: float | No
     return Scene(unlit, light, blurred, grey)
 
 
-class SensorNoise:
-    """The sensor's noise: white and Gaussian, σ grey levels per pixel. Drawing a frame of it
-    per frame was the renderer's largest cost, so `frames` frames' worth is drawn once (from
-    the camera's generator) and each frame reads a frame's worth from a random offset in it.
-    Within a frame the noise is white; one pixel's noise in two frames is two different
-    draws unless their offsets coincide (one chance in the bank's length)."""
-
-    def __init__(self, sigma: float, pixels: int, rng: np.random.Generator, frames: int = 8):
-        self.pixels = pixels
-        self._bank = np.empty(pixels * frames, np.float32)
-        # OpenCV's generator (4× numpy's speed) is per thread; seeded from `rng`, reproducible
-        cv2.setRNGSeed(int(rng.integers(2**31)))
-        cv2.randn(self._bank, np.zeros(1), np.full(1, sigma))
-
-    def frame(self, shape: tuple[int, int], rng: np.random.Generator) -> NDArray[np.float32]:
-        if shape[0] * shape[1] != self.pixels:
-            raise ValueError(f"noise drawn for {self.pixels} pixels, asked for {shape}")
-        start = int(rng.integers(len(self._bank) - self.pixels + 1))
-        return self._bank[start : start + self.pixels].reshape(shape)
-
-
-def _grey(
-    values: NDArray[np.float32], noise: NDArray[np.float32] | None = None
-) -> NDArray[np.uint8]:
-    """Grey levels: rounded to the nearest (ties to even) and clipped to 0–255, in one pass."""
-    added = cv2.add(values, np.zeros_like(values) if noise is None else noise, dtype=cv2.CV_8U)
-    return np.asarray(added, np.uint8)
+def _grey(values: NDArray[np.float32]) -> NDArray[np.uint8]:
+    """Grey levels without noise: rounded to the nearest (ties to even), clipped to 0–255."""
+    return np.asarray(cv2.add(values, np.zeros_like(values), dtype=cv2.CV_8U), np.uint8)
 
 
 def _blur(image: NDArray[np.float32], sigma_px: float) -> NDArray[np.float32]:
@@ -345,12 +322,15 @@ def render(
     scene plus the noise becomes grey levels in one pass; each window is done again with its
     change. `noise`: the camera's bank (one is drawn for this frame without it)."""
     shared = scene(layout, style, channel_radius_m)
-    grain = None
+    sensor = None
     if style.noise_sigma > 0:
         pixels = layout.height_px * layout.width_px
-        noise = noise or SensorNoise(style.noise_sigma, pixels, rng, frames=1)
-        grain = noise.frame(shared.blurred.shape, rng)
-    image = shared.grey.copy() if grain is None else _grey(shared.blurred, grain)
+        sensor = noise or SensorNoise(style.noise_sigma, pixels, rng, frames=1)
+        grain = sensor.frame(shared.blurred.shape, rng)
+        image = np.empty_like(shared.grey)
+        with_noise(shared.blurred, grain, sensor.step, image)
+    else:
+        image = shared.grey.copy()
     drawn: dict[View, Drawn] = {}
     changes = []
     for view in VIEWS:
@@ -363,7 +343,10 @@ def render(
         for other in changes:  # the two views' windows meet only in layouts with close regions
             if other is not change:
                 _add_overlap(values, change, other)
-        image[rows, columns] = _grey(values, None if grain is None else grain[rows, columns])
+        if sensor is None:
+            image[rows, columns] = _grey(values)
+        else:
+            with_noise(values, grain[rows, columns], sensor.step, image[rows, columns])
     return Rendered(image, drawn)
 
 
