@@ -315,12 +315,12 @@ def render(
     noise: SensorNoise | None = None,
 ) -> Rendered:
     """The frame, with the silhouettes that drew it: the shared scene, changed only around
-    the swimmer. Blur and light are
-    linear, so the swimmer's change (and its shadow's) is lit and blurred on its own, in a
-    window twice the blur's reach around it, whose edges the blur then sees as the zeros they
-    are: the frame is the one a whole-image composition makes (to float rounding). The
-    scene plus the noise becomes grey levels in one pass; each window is done again with its
-    change. `noise`: the camera's bank (one is drawn for this frame without it)."""
+    the swimmer. Blur and light are linear, so the swimmer's change (and its shadow's) is lit
+    and blurred on its own, in a window twice the blur's reach around it, whose edges the blur
+    then sees as the zeros they are: the frame is the one a whole-image composition makes (to
+    float rounding). The scene plus the noise becomes grey levels in one pass; each window is
+    done again with its change. `noise`: the camera's bank (one is drawn for this frame
+    without it)."""
     shared = scene(layout, style, channel_radius_m)
     sensor = None
     if style.noise_sigma > 0:

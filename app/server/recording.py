@@ -337,7 +337,9 @@ class Recorder:
         if isinstance(message, Snapshot) and message.image is not None:
             with self._room:
                 if self.video.keep_every_frame:  # the writer catches up (unless it stopped)
-                    while self._images_queued >= self.video.backlog_frames and self._writing():
+                    while (
+                        self._images_queued >= self.video.backlog_frames and self._thread.is_alive()
+                    ):
                         self._room.wait(timeout=0.5)
                 elif self._images_queued >= self.video.backlog_frames:
                     self.video_frames_dropped += 1
@@ -345,9 +347,6 @@ class Recorder:
                     return
                 self._images_queued += 1
         self._queue.put(message)
-
-    def _writing(self) -> bool:
-        return self._thread.is_alive()
 
     def request_start(self) -> None:
         """Start recording at the next frame, whatever the mode (an operator's request)."""
