@@ -23,10 +23,10 @@ from app.config import load_config
 from app.loop.clock import WallClock
 from app.loop.commands import Start
 from app.loop.engine import Engine
+from app.records.catalog import Catalog
+from app.records.disk import DataDisk
+from app.records.recording import Recorder, VideoSettings, run_header
 from app.rig import assemble
-from app.server.catalog import Catalog
-from app.server.disk import DataDisk
-from app.server.recording import Recorder, VideoSettings, run_header
 
 THESIS_RIG = Path(__file__).resolve().parents[2] / "config" / "thesis-rig.toml"
 RATES_FPS = (30.0, 75.0, 143.0)

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from app.config import RigConfig
+from app.records.recording import TELEMETRY_COLUMNS, run_header
 from app.report.run_report import write_run_report
-from app.server.recording import TELEMETRY_COLUMNS, run_header
 
 FPS = 30.0
 

@@ -21,10 +21,10 @@ import numpy as np
 import uvicorn
 from websockets.asyncio.client import connect
 
+from app.campaigns.spec import Campaign
+from app.client import Client
 from app.config import RigConfig
 from app.server.api.app import create_app
-from app.server.campaigns.spec import Campaign
-from app.server.client import Client
 from app.server.service import Service
 
 CLIENTS = 20

@@ -17,15 +17,15 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
+from app.campaigns.runner import CampaignRunner
+from app.campaigns.spec import load_campaign
 from app.cli.output import ProgressBar, print_json
+from app.client import Client
 from app.config import load_config
 from app.loop.clock import WallClock
 from app.loop.engine import Engine
+from app.records.recorded_campaign import recorded_campaign
 from app.rig import assemble, simulated
-from app.server.campaigns.runner import CampaignRunner
-from app.server.campaigns.spec import load_campaign
-from app.server.client import Client
-from app.server.recorded_campaign import recorded_campaign
 
 
 def register(commands: Any) -> None:

@@ -20,9 +20,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
+from app.records.catalog import Catalog
 from app.report import html, plots
 from app.report.run_report import Progress, no_progress, write_run_report
-from app.server.catalog import Catalog
 
 Z95 = 1.96  # a window's 95 % half-width over its standard error
 

@@ -23,19 +23,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from app.campaigns.links import ThreadedEngine
+from app.campaigns.runner import CampaignControl, CampaignRunner, campaign_status
+from app.campaigns.spec import Campaign
 from app.config import RigConfig
 from app.loop.clock import WallClock
 from app.loop.commands import Command, EmergencyStop, ExternalFault, Note, Stop
 from app.loop.engine import Engine
 from app.loop.telemetry import Event, Message, Snapshot
+from app.records.catalog import Catalog, new_campaign_id
+from app.records.disk import DataDisk
+from app.records.recording import Recorder, VideoSettings, run_header
+from app.records.recovery import recover_runs
 from app.rig import Rig, assemble
-from app.server.campaigns.links import ThreadedEngine
-from app.server.campaigns.runner import CampaignControl, CampaignRunner, campaign_status
-from app.server.campaigns.spec import Campaign
-from app.server.catalog import Catalog, new_campaign_id
-from app.server.disk import DataDisk
-from app.server.recording import Recorder, VideoSettings, run_header
-from app.server.recovery import recover_runs
 from app.supervisor.heartbeat import HeartbeatSender
 
 log = logging.getLogger(__name__)

@@ -22,8 +22,8 @@ from pathlib import Path
 from types import FrameType
 
 from app.config import RigConfig
-from app.server.catalog import Catalog
-from app.server.recovery import recover_runs
+from app.records.catalog import Catalog
+from app.records.recovery import recover_runs
 from app.supervisor.heartbeat import FD_VARIABLE, MESSAGE, HeartbeatMonitor
 from app.supervisor.safe_outputs import make_outputs_safe, preload
 

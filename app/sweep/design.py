@@ -29,9 +29,9 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from app.campaigns.spec import Campaign, load_campaign
 from app.config import RigConfig, problems
 from app.rig import simulated
-from app.server.campaigns.spec import Campaign, load_campaign
 
 MAX_POINTS = 10_000  # grid × random points × seeds
 TABLE_VERSION = 1  # part of every point's identity: a new table layout recomputes

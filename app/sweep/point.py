@@ -18,13 +18,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from app.campaigns.runner import CampaignRunner, StepResult
+from app.campaigns.spec import Campaign
 from app.config import RigConfig
 from app.loop.engine import Engine
+from app.records.recorded_campaign import recorded_campaign
 from app.report.campaign_report import find_campaign, write_campaign_report
 from app.rig import assemble
-from app.server.campaigns.runner import CampaignRunner, StepResult
-from app.server.campaigns.spec import Campaign
-from app.server.recorded_campaign import recorded_campaign
 from app.sweep.design import Point
 
 STEP_COLUMNS = (

@@ -8,11 +8,11 @@ import pytest
 from app.config import RigConfig
 from app.loop.commands import Start
 from app.loop.engine import Engine
+from app.records.catalog import Catalog
+from app.records.disk import DataDisk
+from app.records.recording import Recorder, VideoSettings
 from app.report.table import load_run
 from app.rig import assemble
-from app.server.catalog import Catalog
-from app.server.disk import DataDisk
-from app.server.recording import Recorder, VideoSettings
 from simulators.renderer import swimmer_outline
 from tests.silhouette import MM_PER_PX, VIEWS, exact_centroid
 

@@ -14,6 +14,7 @@ from fastapi import APIRouter, Body, Depends, HTTPException, Request, Response, 
 from fastapi.responses import FileResponse
 from pydantic import BaseModel
 
+from app.campaigns.spec import CalibrateHoverStep, Campaign, InitializeStep, parse_campaign
 from app.config import AcousticConfig, ControlConfig, DriveConfig, VisionConfig
 from app.limits import LimitViolationError
 from app.loop.commands import (
@@ -51,7 +52,6 @@ from app.server.api.schemas import (
     ViewReply,
     estimate_json,
 )
-from app.server.campaigns.spec import CalibrateHoverStep, Campaign, InitializeStep, parse_campaign
 from app.server.service import Service
 from drivers.base import InstrumentError
 

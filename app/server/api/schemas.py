@@ -6,10 +6,10 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from app.campaigns.spec import CalibrateHoverStep
 from app.limits import LimitViolationError
 from app.loop.modes import allowed
 from app.loop.telemetry import Event, Snapshot
-from app.server.campaigns.spec import CalibrateHoverStep
 
 
 class ModeReply(BaseModel):

@@ -5,11 +5,11 @@ found keeps the swimmer within 0.1 mm for 10 s, where the preset drifts out of i
 import pytest
 
 from app.calibration.hover import hover_fit
+from app.campaigns.runner import CampaignRunner
+from app.campaigns.spec import Campaign
 from app.config import FluidConfig, RigConfig
 from app.loop.engine import Engine
 from app.rig import assemble
-from app.server.campaigns.runner import CampaignRunner
-from app.server.campaigns.spec import Campaign
 
 GLYCEROL_PA_S = 1.0  # the twin's, at its reference temperature
 

@@ -12,8 +12,8 @@ from app.calibration.mirror import WARN_MEAN_MM, MirrorCheck
 from app.config import RigConfig
 from app.loop.commands import Start
 from app.loop.engine import Engine
+from app.records.recording import TELEMETRY_COLUMNS
 from app.rig import assemble
-from app.server.recording import TELEMETRY_COLUMNS
 from tests.console import helixlab
 
 

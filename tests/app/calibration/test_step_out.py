@@ -12,12 +12,12 @@ from app.calibration.step_out import (
     coil_check,
     moment_field_a_m2_t,
 )
+from app.campaigns.runner import CampaignRunner
+from app.campaigns.spec import Campaign
 from app.config import RigConfig
 from app.loop.engine import Engine
 from app.loop.telemetry import Event
 from app.rig import assemble, rotational_mobility_rad_s_n_m
-from app.server.campaigns.runner import CampaignRunner
-from app.server.campaigns.spec import Campaign
 
 
 def dipole_propulsion_mm_s(rate_hz: float, step_out_hz: float, advance_mm: float = 0.4) -> float:

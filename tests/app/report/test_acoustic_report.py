@@ -9,15 +9,15 @@ import json
 import numpy as np
 import pytest
 
+from app.campaigns.runner import CampaignRunner
+from app.campaigns.spec import Campaign
 from app.config import RigConfig
 from app.loop.engine import Engine
 from app.loop.telemetry import Snapshot
+from app.records.recorded_campaign import recorded_campaign
 from app.report.campaign_report import find_campaign, write_campaign_report
 from app.report.table import load_run
 from app.rig import assemble
-from app.server.campaigns.runner import CampaignRunner
-from app.server.campaigns.spec import Campaign
-from app.server.recorded_campaign import recorded_campaign
 from tests.artifacts import ARTIFACTS
 
 AMPLITUDES_VPP = [0.1, 0.14, 0.2]

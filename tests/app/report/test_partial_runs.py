@@ -9,14 +9,14 @@ import shutil
 
 import pytest
 
+from app.campaigns.runner import CampaignRunner
+from app.campaigns.spec import Campaign
 from app.config import RigConfig
 from app.loop.engine import Engine
+from app.records.recorded_campaign import recorded_campaign
+from app.records.recovery import mark_interrupted, recorded_extent
 from app.report.run_report import write_run_report
 from app.rig import assemble
-from app.server.campaigns.runner import CampaignRunner
-from app.server.campaigns.spec import Campaign
-from app.server.recorded_campaign import recorded_campaign
-from app.server.recovery import mark_interrupted, recorded_extent
 from tests.artifacts import ARTIFACTS
 from tests.console import helixlab
 

@@ -9,10 +9,10 @@ import pytest
 from starlette.websockets import WebSocketDisconnect
 
 from app.bench.server import rss_growth_after_campaigns, serving
+from app.campaigns.links import ThreadedEngine
 from app.config import RigConfig, load_config
 from app.loop.engine import Engine
 from app.rig import assemble
-from app.server.campaigns.links import ThreadedEngine
 from tests.app.server.test_api import OPERATOR, TOKENS, client_for, locked
 from tests.polling import wait_for
 

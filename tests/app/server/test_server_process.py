@@ -15,7 +15,7 @@ import cv2
 import httpx
 import pytest
 
-from app.server.client import Client, ClientError
+from app.client import Client, ClientError
 from tests.console import HELIXLAB
 from tests.polling import wait_for
 from tests.servers import free_port, kill_9, start_server

@@ -14,7 +14,7 @@ import time
 import httpx
 import pytest
 
-from app.server.catalog import Catalog
+from app.records.catalog import Catalog
 from simulators.output_boxes import OutputBoxes
 from tests.polling import wait_for
 from tests.servers import free_port, server_pid, start_server, stop_server

@@ -1,4 +1,4 @@
-"""Running a campaign on the engine, through a link (`app.server.campaigns.links`).
+"""Running a campaign on the engine, through a link (`app.campaigns.links`).
 
 Pause holds at the next step boundary; abort ends the step at the next frame. Each step is
 judged: `reached`, `done`, `timeout`, `refused` (a limit or a transition, with the reason),
@@ -21,6 +21,19 @@ from pydantic import ValidationError
 
 from app.calibration.hover import hover_fit
 from app.calibration.step_out import StepOutSearch, coil_check, step_out_rate_hz
+from app.campaigns.links import EngineLink, SteppedEngine
+from app.campaigns.spec import (
+    CALIBRATIONS,
+    AcousticStep,
+    CalibrateHoverStep,
+    Campaign,
+    CheckCoilsStep,
+    HoverStep,
+    InitializeStep,
+    SetCoilsStep,
+    Step,
+    WaitStep,
+)
 from app.config import (
     AcousticConfig,
     DriveConfig,
@@ -41,19 +54,6 @@ from app.loop.field import Direction, propels_up
 from app.loop.modes import Mode, TransitionRefusedError
 from app.loop.telemetry import Snapshot
 from app.rig import rotational_mobility_rad_s_n_m
-from app.server.campaigns.links import EngineLink, SteppedEngine
-from app.server.campaigns.spec import (
-    CALIBRATIONS,
-    AcousticStep,
-    CalibrateHoverStep,
-    Campaign,
-    CheckCoilsStep,
-    HoverStep,
-    InitializeStep,
-    SetCoilsStep,
-    Step,
-    WaitStep,
-)
 from drivers.base import InstrumentError
 
 MT = 1e-3  # tesla per millitesla

@@ -13,9 +13,9 @@ import pytest
 from app.loop.field import FieldCommand
 from app.loop.modes import Mode
 from app.loop.telemetry import Snapshot
-from app.server.catalog import Catalog
-from app.server.disk import DataDisk
-from app.server.recording import Recorder, Run, VideoSettings
+from app.records.catalog import Catalog
+from app.records.disk import DataDisk
+from app.records.recording import Recorder, Run, VideoSettings
 from drivers.base import CoilWaveform
 
 FPS = 30.0

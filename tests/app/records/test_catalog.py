@@ -2,7 +2,7 @@
 
 import sqlite3
 
-from app.server.catalog import Catalog
+from app.records.catalog import Catalog
 
 
 def test_a_restart_marks_what_was_running_interrupted_and_keeps_the_queue(tmp_path):

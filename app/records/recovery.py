@@ -14,7 +14,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from app.server.catalog import INTERRUPTED, Catalog
+from app.records.catalog import INTERRUPTED, Catalog
 
 TIME_COLUMN = "time_s"
 

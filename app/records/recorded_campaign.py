@@ -10,13 +10,13 @@ import logging
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+from app.campaigns.runner import StepResult, campaign_status
+from app.campaigns.spec import Campaign
 from app.config import RigConfig
 from app.loop.engine import Engine
-from app.server.campaigns.runner import StepResult, campaign_status
-from app.server.campaigns.spec import Campaign
-from app.server.catalog import Catalog, new_campaign_id
-from app.server.disk import DataDisk
-from app.server.recording import Recorder, VideoSettings, run_header
+from app.records.catalog import Catalog, new_campaign_id
+from app.records.disk import DataDisk
+from app.records.recording import Recorder, VideoSettings, run_header
 
 log = logging.getLogger(__name__)
 

@@ -4,12 +4,12 @@ import json
 
 import pytest
 
+from app.campaigns.runner import CampaignRunner
+from app.campaigns.spec import Campaign, load_campaign
 from app.config import RigConfig
 from app.loop.engine import Engine
 from app.loop.modes import Mode
 from app.rig import assemble
-from app.server.campaigns.runner import CampaignRunner
-from app.server.campaigns.spec import Campaign, load_campaign
 from tests.console import helixlab
 
 HOVER_THEN_PUSH = [

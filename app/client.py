@@ -1,6 +1,6 @@
 """A Python client of the helixlab server, for scripted campaigns and downloads.
 
-    from app.server.client import Client
+    from app.client import Client
     with Client("http://127.0.0.1:8000", token="…") as lab:
         campaign_id = lab.submit_campaign(load_campaign(Path("sweep.toml")))
         record = lab.wait_for_campaign(campaign_id)
@@ -19,7 +19,7 @@ from typing import Any
 
 import httpx
 
-from app.server.campaigns.spec import Campaign
+from app.campaigns.spec import Campaign
 
 FINISHED = ("completed", "failed", "aborted", "interrupted")
 

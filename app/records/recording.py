@@ -47,10 +47,10 @@ from app.config import RigConfig
 from app.loop.modes import Mode
 from app.loop.telemetry import Event, Message, Snapshot
 from app.loop.vision import conventions
+from app.records.catalog import Catalog, now_iso
+from app.records.disk import DataDisk
+from app.records.recovery import event_line, recorded_extent
 from app.rig import vision_settings
-from app.server.catalog import Catalog, now_iso
-from app.server.disk import DataDisk
-from app.server.recovery import event_line, recorded_extent
 
 log = logging.getLogger(__name__)
 TELEMETRY_COLUMNS = [
