@@ -21,11 +21,11 @@ import numpy as np
 import uvicorn
 from websockets.asyncio.client import connect
 
+from app.api_process.app import create_app
 from app.campaigns.spec import Campaign
 from app.client import Client
 from app.config import RigConfig
-from app.server.api.app import create_app
-from app.server.service import Service
+from app.rig_process.service import Service
 
 CLIENTS = 20
 

@@ -110,9 +110,9 @@ def run(args: argparse.Namespace) -> int:
             "to the configuration, or serve on 127.0.0.1"
         )
     # the server's own dependencies, loaded only to serve
-    from app.server.api.app import create_app
-    from app.server.service import Service
-    from app.server.serving import SafeServer
+    from app.api_process.app import create_app
+    from app.api_process.serving import SafeServer
+    from app.rig_process.service import Service
 
     root = usable_data_root(data_root(args.data_dir))
     check_port(args.host, args.port)

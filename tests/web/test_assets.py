@@ -74,7 +74,7 @@ def test_a_wheel_carries_the_panel_and_an_installed_copy_finds_it(tmp_path):
         "-S",
         "-c",
         f"import sys; sys.path.insert(0, {str(target)!r}); "
-        "from app.server.web import web_root; print(web_root())",
+        "from app.api_process.web import web_root; print(web_root())",
         cwd=tmp_path,
     )
     root = Path(where.strip())

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
+from app.api_process.app import create_app
 from app.config import RigConfig
 from app.loop.modes import TRANSITIONS, Mode
-from app.server.api.app import create_app
-from app.server.service import Service
+from app.rig_process.service import Service
 from tests.polling import wait_for
 
 OBSERVER = "observer-token-0123456789"

@@ -14,25 +14,8 @@ from fastapi import APIRouter, Body, Depends, HTTPException, Request, Response, 
 from fastapi.responses import FileResponse
 from pydantic import BaseModel
 
-from app.campaigns.spec import CalibrateHoverStep, Campaign, InitializeStep, parse_campaign
-from app.config import AcousticConfig, ControlConfig, DriveConfig, VisionConfig
-from app.limits import LimitViolationError
-from app.loop.commands import (
-    AcousticOff,
-    AcousticOn,
-    Command,
-    Configure,
-    Initialize,
-    Reset,
-    Start,
-    Stop,
-    generator_settings,
-)
-from app.loop.control import FixedTarget
-from app.loop.modes import TransitionRefusedError, allowed
-from app.report.run_report import write_run_report
-from app.server.api.access import LOCK_COOKIE, Caller, lock_key, role, service_of
-from app.server.api.schemas import (
+from app.api_process.access import LOCK_COOKIE, Caller, lock_key, role, service_of
+from app.api_process.schemas import (
     AcousticPreview,
     CalibrateHoverRequest,
     CallerReply,
@@ -52,7 +35,24 @@ from app.server.api.schemas import (
     ViewReply,
     estimate_json,
 )
-from app.server.service import Service
+from app.campaigns.spec import CalibrateHoverStep, Campaign, InitializeStep, parse_campaign
+from app.config import AcousticConfig, ControlConfig, DriveConfig, VisionConfig
+from app.limits import LimitViolationError
+from app.loop.commands import (
+    AcousticOff,
+    AcousticOn,
+    Command,
+    Configure,
+    Initialize,
+    Reset,
+    Start,
+    Stop,
+    generator_settings,
+)
+from app.loop.control import FixedTarget
+from app.loop.modes import TransitionRefusedError, allowed
+from app.report.run_report import write_run_report
+from app.rig_process.service import Service
 from drivers.base import InstrumentError
 
 COMMAND_TIMEOUT_S = 10.0

@@ -11,7 +11,7 @@ from typing import Any
 
 from starlette.requests import HTTPConnection
 
-from app.server.api.access import Access, presented_token, same_origin
+from app.api_process.access import Access, presented_token, same_origin
 
 Scope = MutableMapping[str, Any]
 Message = MutableMapping[str, Any]

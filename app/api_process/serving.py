@@ -10,7 +10,7 @@ from typing import Any
 
 import uvicorn
 
-from app.server.service import Service
+from app.rig_process.service import Service
 
 GRACE_S = 2  # seconds clients get to finish once a stop signal came
 

@@ -18,9 +18,9 @@ from urllib.parse import urlsplit
 from fastapi import HTTPException, Request, WebSocket, status
 from starlette.requests import HTTPConnection
 
+from app.api_process.schemas import Role
 from app.config import TokenConfig
-from app.server.api.schemas import Role
-from app.server.service import Service
+from app.rig_process.service import Service
 
 TOKEN_COOKIE = "helixlab_token"
 LOCK_COOKIE = "helixlab_lock"

@@ -13,7 +13,7 @@ from app.campaigns.links import ThreadedEngine
 from app.config import RigConfig, load_config
 from app.loop.engine import Engine
 from app.rig import assemble
-from tests.app.server.test_api import OPERATOR, TOKENS, client_for, locked
+from tests.app.api_process.test_api import OPERATOR, TOKENS, client_for, locked
 from tests.polling import wait_for
 
 

@@ -18,11 +18,11 @@ from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import HTMLResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 
-from app.server.api import routes, ws
-from app.server.api.access import Access
-from app.server.api.guard import RequestGuard
-from app.server.service import Service
-from app.server.web import web_root
+from app.api_process import routes, ws
+from app.api_process.access import Access
+from app.api_process.guard import RequestGuard
+from app.api_process.web import web_root
+from app.rig_process.service import Service
 
 SWAGGER = "/vendor/swagger-ui"
 

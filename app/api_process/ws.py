@@ -17,11 +17,11 @@ import numpy as np
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect, status
 from numpy.typing import NDArray
 
+from app.api_process.access import same_origin, service_of, websocket_caller
+from app.api_process.schemas import event_json, telemetry_json
 from app.loop.telemetry import Snapshot
 from app.loop.vision import VisionSettings
-from app.server.api.access import same_origin, service_of, websocket_caller
-from app.server.api.schemas import event_json, telemetry_json
-from app.server.service import Subscriber
+from app.rig_process.service import Subscriber
 
 router = APIRouter(prefix="/api/v1/ws")
 JPEG_QUALITY = 85

@@ -9,7 +9,7 @@ from app.loop.commands import AcousticOn, Initialize
 from app.loop.control import FixedTarget
 from app.loop.modes import Mode
 from app.loop.telemetry import Event
-from app.server.service import Service
+from app.rig_process.service import Service
 from tests.polling import wait_for
 
 
