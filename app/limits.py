@@ -22,7 +22,15 @@ from dataclasses import astuple, dataclass
 
 import numpy as np
 
-from drivers.base import TAU, CoilOutput, CoilWaveform, FunctionGenerator, GeneratorSettings
+from app.config import AcousticConfig
+from drivers.base import (
+    TAU,
+    BurstSettings,
+    CoilOutput,
+    CoilWaveform,
+    FunctionGenerator,
+    GeneratorSettings,
+)
 
 FIELD_SAMPLES = 720  # per period, to find the largest |B| of a waveform
 _CARRIER = np.linspace(0.0, TAU, FIELD_SAMPLES, endpoint=False)[:, None]
@@ -231,3 +239,14 @@ class GuardedFunctionGenerator:
 
     def close(self) -> None:
         self._inner.close()
+
+
+def generator_settings(acoustic: AcousticConfig) -> GeneratorSettings:
+    """The waveform the acoustic settings ask of the generator, output on (to be checked)."""
+    burst = acoustic.burst
+    return GeneratorSettings(
+        frequency_hz=acoustic.frequency_hz,
+        amplitude_vpp=acoustic.amplitude_vpp,
+        burst=None if burst is None else BurstSettings(burst.cycles, burst.rate_hz),
+        output_on=True,
+    )

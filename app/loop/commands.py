@@ -14,7 +14,6 @@ from typing import Any
 from app.config import AcousticConfig, ControlConfig, DriveConfig, VisionConfig
 from app.loop.control import Reference
 from app.loop.modes import Transition
-from drivers.base import BurstSettings, GeneratorSettings
 
 
 @dataclass(frozen=True)
@@ -102,13 +101,3 @@ TRANSITION_OF: dict[type, Transition] = {
     Stop: Transition.STOP,
     Reset: Transition.RESET,
 }
-
-
-def generator_settings(acoustic: AcousticConfig) -> GeneratorSettings:
-    burst = acoustic.burst
-    return GeneratorSettings(
-        frequency_hz=acoustic.frequency_hz,
-        amplitude_vpp=acoustic.amplitude_vpp,
-        burst=None if burst is None else BurstSettings(burst.cycles, burst.rate_hz),
-        output_on=True,
-    )

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.config import RigConfig
-from app.limits import LimitViolationError
+from app.limits import LimitViolationError, generator_settings
 from app.loop.commands import (
     TRANSITION_OF,
     Command,
@@ -38,7 +38,6 @@ from app.loop.commands import (
     Note,
     Reset,
     Stop,
-    generator_settings,
 )
 from app.loop.control import (
     FixedTarget,

@@ -52,12 +52,13 @@ def now_iso() -> str:
 
 
 class Catalog:
-    def __init__(self, path: Path, *, read_only: bool = False) -> None:
+    def __init__(self, path: Path, *, read_only: bool = False, live: bool = False) -> None:
         """`read_only` (a full disk): the catalog as it is on disk, any write refused; none yet
-        is an empty one. Immutable: no lock or WAL files are made, as none would fit."""
+        is an empty one. Immutable: no lock or WAL files are made, as none would fit. `live`
+        (the API's process): read-only too, but reading what the rig's process writes."""
         self._lock = threading.Lock()
         if read_only:
-            self._db = _read_only(path)
+            self._db = _read_only(path, live)
             return
         path.parent.mkdir(parents=True, exist_ok=True)
         self._db = sqlite3.connect(path, check_same_thread=False, isolation_level=None)
@@ -158,9 +159,9 @@ class Catalog:
             return [r["id"] for r in rows]
 
 
-def _read_only(path: Path) -> sqlite3.Connection:
+def _read_only(path: Path, live: bool) -> sqlite3.Connection:
     if path.exists():
-        uri = f"{path.resolve().as_uri()}?mode=ro&immutable=1"
+        uri = f"{path.resolve().as_uri()}?mode=ro" + ("" if live else "&immutable=1")
         db = sqlite3.connect(uri, uri=True, check_same_thread=False, isolation_level=None)
     else:
         db = sqlite3.connect(":memory:", check_same_thread=False, isolation_level=None)

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -42,15 +43,23 @@ def write_run_report(
         plots.save(figure(), out / name)
         pictures.append(out / name)
     report["files"] = [p.name for p in pictures] + ["report.json", "report.html"]
-    (out / "report.json").write_text(json.dumps(report, indent=2, default=str))
     progress(total - 1, total, "report.html")
     title = f"Run {report['run_id'] or table.source.name}"
     missing = report["not_computed"] + [
         f"window {w['index']}: {m}" for w in report["acoustic_windows"] for m in w["not_computed"]
     ]
-    (out / "report.html").write_text(html.page(title, _sections(report), missing, report, pictures))
+    _replace(out / "report.html", html.page(title, _sections(report), missing, report, pictures))
+    _replace(out / "report.json", json.dumps(report, indent=2, default=str))  # last: it's done
     progress(total, total, "done")
     return report
+
+
+def _replace(path: Path, text: str) -> None:
+    """`path` holds `text` whole or keeps what it held: a report cut short (a full disk, a
+    kill) never leaves half a page to be served."""
+    temporary = path.with_name(path.name + ".tmp")
+    temporary.write_text(text)
+    os.replace(temporary, path)
 
 
 def _sections(report: dict[str, Any]) -> list[str]:
