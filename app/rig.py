@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from app.config import RigConfig
 from app.limits import CoilLimits, GeneratorLimits, GuardedCoilOutput, GuardedFunctionGenerator
 from app.loop.field import AxisTrim, FieldSynthesis
-from app.loop.vision import VisionSettings
+from app.loop.vision import VisionSettings, estimate
 from drivers.agilent33220a import Agilent33220A
 from drivers.base import Camera, CoilOutput, Region
 from drivers.sensors import SENSORS
@@ -38,7 +38,7 @@ from simulators.daqmx_grpc.device import DeviceFault, SimulatedDaqmx, SteppedTim
 from simulators.daqmx_grpc.feed import TwinFeed
 from simulators.daqmx_grpc.server import DaqmxServer
 from simulators.renderer import CameraLayout, RenderStyle
-from simulators.scpi_server import ScpiServer, peer_in_this_process
+from simulators.scpi_server import PrivateScpiServer
 from simulators.transducer import AcousticChain
 from simulators.twin.channel import Channel
 from simulators.twin.coils import CoilSet, HelmholtzPair
@@ -253,17 +253,14 @@ def assemble(
             daqmx, feed, address = _simulated_daqmx(config, twin, opened)
         output = _coil_output(config, twin, address, opened, after_coil_write)
         coils = GuardedCoilOutput(output, coil_limits(config))
-        coils.start()
-        opened.callback(coils.stop)
-        if daqmx is not None:
-            opened.callback(daqmx.run_free)  # first: the ramp down plays without frames
 
         simulated_generator = None
         resource = config.generator.visa_resource
         if config.generator.simulated:
             simulated_generator = SimulatedGenerator()
-            # on loopback, for the real driver over pyvisa; nobody else may connect
-            server = ScpiServer(simulated_generator, port=0, accept=peer_in_this_process)
+            # on loopback, for the real driver over pyvisa; nobody else may connect, and once
+            # the driver has, nothing listens
+            server = PrivateScpiServer(simulated_generator)
             server.start()
             opened.callback(server.stop)
             resource = server.visa_resource
@@ -278,6 +275,11 @@ def assemble(
         camera = _camera(config, twin, simulated_generator, feed, pace)
         camera.open()
         opened.callback(camera.close)
+        _warm_up(config, twin, camera)
+        coils.start()  # last: from now on the stream must be fed on time
+        opened.callback(coils.stop)
+        if daqmx is not None:
+            opened.callback(daqmx.run_free)  # before the stop: the ramp down plays without frames
         opened.callback(generator.output_off)  # closing runs backwards: the transducer first
     except BaseException:
         opened.close()
@@ -289,6 +291,17 @@ def assemble(
         simulated_camera=camera if isinstance(camera, SimulatedCamera) else None,
         _closers=opened,
     )  # fmt: skip
+
+
+def _warm_up(config: RigConfig, twin: Twin | None, camera: Camera) -> None:
+    """The compiled code of the first frame loaded — the twin's kernels, the renderer's, the
+    vision's (together 300 ms here) — before the coil stream starts: loaded while the stream ran,
+    they held it off its buffer until the card underflowed."""
+    if twin is None:
+        return
+    twin.warm_up()
+    if isinstance(camera, SimulatedCamera):
+        estimate(camera.warm_up(), vision_settings(config))
 
 
 def _amplifiers(config: RigConfig) -> tuple[AmplifierModel, AmplifierModel, AmplifierModel]:

@@ -296,6 +296,9 @@ class CameraSettings:
 
 
 class Camera(Protocol):
+    # frames it holds for a reader that is late: a stall shorter than these loses none
+    buffered_frames: int
+
     def open(self) -> CameraSettings: ...
 
     def grab(self, timeout_s: float = 1.0) -> Frame:

@@ -31,6 +31,8 @@ except ImportError:  # pragma: no cover - exercised only where pypylon is missin
 
 
 class BaslerCamera:
+    buffered_frames = 10  # pylon's MaxNumBuffer default, which this driver leaves as it is
+
     def __init__(
         self,
         serial: str | None = None,

@@ -23,6 +23,8 @@ from drivers.base import (
 
 
 class OpenCVCamera:
+    buffered_frames = 1  # OpenCV's backends differ: none counted beyond the frame being read
+
     def __init__(
         self,
         source: int | str,

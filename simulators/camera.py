@@ -29,6 +29,7 @@ from drivers.sensors import Sensor
 from simulators.renderer import (
     CameraLayout,
     Drawn,
+    Rendered,
     RenderStyle,
     View,
     render,
@@ -41,6 +42,8 @@ BUFFER_FRAMES = 10  # pylon's MaxNumBuffer default: frames held for a reader tha
 
 
 class SimulatedCamera:
+    buffered_frames = BUFFER_FRAMES
+
     def __init__(
         self,
         twin: Twin,
@@ -90,6 +93,32 @@ class SimulatedCamera:
     def close(self) -> None:
         self._open = False
 
+    def warm_up(self) -> Frame:
+        """A frame of the twin as it is, rendered without advancing it or counting a frame,
+        and without drawing on this camera's random numbers: the renderer's compiled code
+        loaded (the first frame's 230 ms) before anything runs against the clock."""
+        self._make_noise()
+        image = self._render(np.random.default_rng(0)).image
+        return Frame(self._number, self.twin.time_s, image)
+
+    def _make_noise(self) -> None:
+        """The sensor's noise bank, drawn once from this camera's random numbers."""
+        if self._noise is None and self.style.noise_sigma > 0:
+            pixels = self.layout.width_px * self.layout.height_px
+            self._noise = SensorNoise(self.style.noise_sigma, pixels, self._rng)
+
+    def _render(self, rng: np.random.Generator) -> Rendered:
+        state = self.twin.state
+        channel = self.twin.config.channel
+        return render(
+            swimmer_outline(self.twin.config.swimmer, state),
+            self.layout,
+            self.style,
+            rng,
+            channel_radius_m=None if channel is None else channel.radius_m,
+            noise=self._noise,
+        )
+
     def grab(self, timeout_s: float = 1.0) -> Frame:
         if not self._open:
             raise InstrumentError("grab on a closed camera; open it first")
@@ -105,21 +134,10 @@ class SimulatedCamera:
             if self._to_drop == 0:
                 break
             self._to_drop -= 1
-        state = self.twin.state
-        channel = self.twin.config.channel
-        if self._noise is None and self.style.noise_sigma > 0:
-            pixels = self.layout.width_px * self.layout.height_px
-            self._noise = SensorNoise(self.style.noise_sigma, pixels, self._rng)
-        rendered = render(
-            swimmer_outline(self.twin.config.swimmer, state),
-            self.layout,
-            self.style,
-            self._rng,
-            channel_radius_m=None if channel is None else channel.radius_m,
-            noise=self._noise,
-        )
+        self._make_noise()
+        rendered = self._render(self._rng)
         self._silhouettes = (self._number, rendered.silhouettes)
-        return Frame(self._number, state.time_s, rendered.image)
+        return Frame(self._number, self.twin.time_s, rendered.image)
 
     def silhouette_centroids_mm(self, frame: int) -> dict[View, tuple[float, float]] | None:
         """Where frame `frame` (the last grabbed) shows the swimmer's silhouette, per view it is

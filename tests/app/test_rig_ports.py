@@ -1,10 +1,8 @@
-"""The simulated rig's in-process instruments open no TCP port that anyone else can use: the
-simulated NI-DAQmx device listens on a private Unix socket, the simulated 33220A's loopback
-port (pyvisa-py speaks only TCP) admits this process alone."""
+"""The simulated rig's in-process instruments leave no TCP port listening: the simulated
+NI-DAQmx device listens on a private Unix socket, and the simulated 33220A's loopback port
+(pyvisa-py speaks only TCP) listened only until the rig's own driver had connected."""
 
 import os
-import subprocess
-import sys
 
 from app.config import CoilsConfig, RigConfig
 from app.rig import assemble
@@ -31,27 +29,10 @@ def listening_ports() -> set[int]:
     return ports
 
 
-ATTACK = """
-import socket, sys
-with socket.create_connection(("127.0.0.1", int(sys.argv[1])), timeout=5) as s:
-    s.sendall(b"BURS:STAT OFF;VOLT 10;OUTP ON\\n*IDN?\\n")
-    print(repr(s.recv(100)))
-"""
-
-
-def test_only_the_generator_listens_and_it_refuses_other_processes():
+def test_the_assembled_rig_listens_on_no_tcp_port():
+    """Who may connect before the driver has is `PrivateScpiServer`'s business (its tests)."""
     before = listening_ports()
     config = RigConfig(coils=CoilsConfig(backend="daqmx-grpc"))
     with assemble(config) as rig:
-        opened = listening_ports() - before
-        assert len(opened) == 1  # the SCPI simulator's; the DAQ device's socket is a file
-        (port,) = opened
-        as_set = rig.simulated_generator.output
-        attack = subprocess.run(
-            [sys.executable, "-c", ATTACK, str(port)], capture_output=True, text=True, timeout=30
-        )
-        assert attack.stdout.strip() == "b''"  # closed unanswered
-        assert rig.simulated_generator.output == as_set  # not one setting changed
-        assert not as_set.output_on
-        # the rig's own driver still works, reconnecting included
-        assert not rig.generator.read_settings().output_on
+        assert listening_ports() - before == set()  # the DAQ device's socket is a file
+        assert not rig.generator.read_settings().output_on  # the rig's own driver works
