@@ -294,11 +294,20 @@ class EngineConfig(Model):
 
 
 class SupervisorConfig(Model):
-    """The process that outlives the server (`helixlab serve` without --no-supervisor)."""
+    """The process that starts the rig's and the API's (`helixlab serve` without
+    --no-supervisor), and outlives them."""
 
-    # the engine's steps may stop this long before the server counts as hung: above its
+    # the engine's steps may stop this long before the rig counts as hung: above its
     # slowest step (a generator read-back, the camera's frame timeout), below 1 s
     engine_timeout_s: Annotated[float, Field(ge=0.1, le=60)] = 0.5
+    # the rig's (and the supervisor's) scheduling on the wall clock: SCHED_RR at this priority
+    # where the OS allows it (CAP_SYS_NICE, or an RLIMIT_RTPRIO that reaches it), else this
+    # nice value where allowed; 0: never real-time. Measured here: a nice -10 process woke
+    # up to 173 ms late while Chromium loaded the panel, a SCHED_RR one never over 40 ms
+    rig_realtime_priority: Annotated[int, Field(ge=0, le=99)] = 20
+    rig_nice: Annotated[int, Field(ge=-20, le=19)] = -10
+    # the API's, below a rig that could not be made real-time (always allowed)
+    api_nice: Annotated[int, Field(ge=0, le=19)] = 10
 
 
 class TokenConfig(Model):
@@ -322,6 +331,9 @@ class ServerConfig(Model):
     video_backlog_s: Annotated[float, Field(gt=0, le=60)] = 2.0
     # below this, a run ends in FAULT (checked once a second); at start-up: read-only
     min_free_disk_mb: Annotated[float, Field(ge=0)] = 50.0
+    # what clients are shown, whatever the camera's rate: video frames (each JPEG-encoded once
+    # for all) and, by default, telemetry snapshots per second; recording keeps every frame
+    display_fps: Annotated[float, Field(ge=1, le=240)] = 30.0
 
 
 class LimitsConfig(Model):

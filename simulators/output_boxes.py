@@ -41,6 +41,12 @@ class OutputBoxes:
         return self.daqmx.line(ENABLE_LINE)
 
     @property
+    def off(self) -> bool:
+        """The generator's output off and every coil channel at 0 V, as the engine leaves them
+        in FAULT (the amplifiers may still be enabled, with zero set-points)."""
+        return not self.generator.output.output_on and self.coils_v == [0.0, 0.0, 0.0]
+
+    @property
     def safe(self) -> bool:
         """The generator's output off, every coil channel at 0 V and the amplifiers disabled."""
         return (

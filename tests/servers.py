@@ -1,9 +1,10 @@
 """`helixlab serve` as a process on a free loopback port, for the tests that need a real server
-(kill -9, SIGTERM, the browser panel). Started as a user starts it; stopped by its PID.
+(kill -9, SIGTERM, the browser panel). Started as a user starts it — the supervisor, the rig's
+process and the API's — and stopped by its PID. `supervised=False` serves the rig and the API
+in one process (`--no-supervisor`), for tests of that mode."""
 
-Without a supervisor unless asked (`supervised=True`): most tests are about the server
-itself, and one process fewer starts faster on two cores."""
-
+import contextlib
+import os
 import re
 import signal
 import socket
@@ -29,11 +30,12 @@ def start_server(
     *,
     virtual_time: bool = True,
     config: Path | None = None,
-    supervised: bool = False,
+    supervised: bool = True,
 ) -> subprocess.Popen:
     """The server, once it answers (AssertionError with its log otherwise). Its stderr goes to a
     file, `server.log_path`, not a pipe: a pipe nobody reads would block a chatty server.
-    Supervised, the process returned is the supervisor's; `server_pid(it)` is the server's."""
+    Supervised, the process returned is the supervisor's; `rig_pid(it)` and `api_pid(it)` are
+    its children's."""
     arguments = ["serve", "--data-dir", str(data_dir), "--port", str(port)]
     if virtual_time:
         arguments.append("--virtual-time")
@@ -57,11 +59,20 @@ def start_server(
     raise AssertionError("the server did not come up")
 
 
-def server_pid(supervisor: subprocess.Popen) -> int:
-    """The supervised server's PID, as the supervisor announced it."""
-    found = re.search(r"server pid (\d+)", supervisor.log_path.read_text())
+def _announced(supervisor: subprocess.Popen, name: str) -> int:
+    found = re.findall(rf"{name} process pid (\d+)", supervisor.log_path.read_text())
     assert found, supervisor.log_path.read_text()
-    return int(found.group(1))
+    return int(found[-1])
+
+
+def rig_pid(supervisor: subprocess.Popen) -> int:
+    """The rig's process, as the supervisor announced it."""
+    return _announced(supervisor, "rig")
+
+
+def api_pid(supervisor: subprocess.Popen) -> int:
+    """The API's process the supervisor started last."""
+    return _announced(supervisor, "API")
 
 
 def stop_server(server: subprocess.Popen) -> int:
@@ -76,6 +87,15 @@ def stop_server(server: subprocess.Popen) -> int:
 
 
 def kill_9(server: subprocess.Popen) -> None:
-    """As an OOM kill or a power cut would: no shutdown of any kind."""
-    server.send_signal(signal.SIGKILL)
+    """As a power cut would: every process of the server at once, no shutdown of any kind (all
+    stopped first, so that none sees another die and starts making safe)."""
+    pids = [server.pid]
+    if "supervisor:" in server.log_path.read_text():
+        pids += [rig_pid(server), api_pid(server)]
+    for pid in pids:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGSTOP)
+    for pid in pids:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
     server.wait(timeout=30)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import secrets
 from collections.abc import Awaitable, Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 from urllib.parse import urlsplit
 
 from fastapi import HTTPException, Request, WebSocket, status
@@ -20,7 +21,10 @@ from starlette.requests import HTTPConnection
 
 from app.api_process.schemas import Role
 from app.config import TokenConfig
-from app.rig_process.service import Service
+from app.protocol import lock_digest
+
+if TYPE_CHECKING:
+    from app.api_process.context import Api
 
 TOKEN_COOKIE = "helixlab_token"
 LOCK_COOKIE = "helixlab_lock"
@@ -53,9 +57,9 @@ class Access:
         return None
 
 
-def service_of(request: Request | WebSocket) -> Service:
-    service: Service = request.app.state.service
-    return service
+def api_of(request: Request | WebSocket) -> Api:
+    api: Api = request.app.state.api
+    return api
 
 
 def presented_token(connection: HTTPConnection) -> str | None:
@@ -87,6 +91,14 @@ def role(needed: Role) -> Callable[[Request], Awaitable[Caller]]:
 
 def lock_key(request: Request) -> str | None:
     return request.headers.get(LOCK_HEADER) or request.cookies.get(LOCK_COOKIE)
+
+
+def holds_lock(lock: dict[str, Any] | None, key: str | None) -> bool:
+    """Whether `key` is the key of the lock the rig's status describes (by its digest: the rig
+    keeps the key itself, and checks it again on every control request)."""
+    if lock is None or key is None:
+        return False
+    return secrets.compare_digest(lock_digest(key), str(lock.get("key_sha256", "")))
 
 
 def same_origin(headers: Mapping[str, str], allowed: Sequence[str]) -> bool:

@@ -1,13 +1,18 @@
-"""The FastAPI application around a running `Service`: the API, the panel at `/` and the API's
-docs at `/docs`, all served from this process (no page asks any other host for anything)."""
+"""The FastAPI application: the API, the panel at `/` and the API's docs at `/docs`, all served
+from this process (no page asks any other host for anything), in front of the rig's process,
+reached over its socket.
+
+Start-up waits for the rig (so the port answers only once there is a rig behind it), opens
+the catalog for reading, and builds the OpenAPI schema once: `/openapi.json` is then a copy.
+"""
 
 from __future__ import annotations
 
 import asyncio
 import math
-import sqlite3
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from pathlib import Path
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -20,11 +25,16 @@ from fastapi.staticfiles import StaticFiles
 
 from app.api_process import routes, ws
 from app.api_process.access import Access
+from app.api_process.context import COMMANDS_IN_FLIGHT, Api
 from app.api_process.guard import RequestGuard
+from app.api_process.link import RigLink
+from app.api_process.video import VideoHub
 from app.api_process.web import web_root
-from app.rig_process.service import Service
+from app.config import RigConfig
+from app.records.catalog import Catalog
 
 SWAGGER = "/vendor/swagger-ui"
+RIG_TIMEOUT_S = 300.0  # the rig's first start on a machine compiles the twin
 
 
 def _json_safe(value: Any) -> Any:
@@ -38,15 +48,29 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
-def create_app(service: Service, *, close_on_shutdown: bool = True) -> FastAPI:
+def create_app(
+    config: RigConfig,
+    data_root: Path,
+    rig_socket: Path,
+    *,
+    priority: str = "as started",
+    rig_timeout_s: float = RIG_TIMEOUT_S,
+) -> FastAPI:
+    api = Api(config, data_root, RigLink(rig_socket, config.server.display_fps), priority)
+
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        service.hub.bind(asyncio.get_running_loop())
+        api.commands = asyncio.Semaphore(COMMANDS_IN_FLIGHT)  # this event loop's
+        await api.link.start(rig_timeout_s)
+        api.video = VideoHub(api.link, config.server.display_fps)
+        live = api.link.status.get("read_only") is None
+        api.catalog = Catalog(data_root / "catalog.sqlite", read_only=True, live=live)
         try:
             yield
         finally:
-            if close_on_shutdown:
-                await asyncio.to_thread(service.close)
+            api.video.close()
+            api.catalog.close()
+            await api.link.close()
 
     app = FastAPI(
         title="helixlab",
@@ -55,14 +79,14 @@ def create_app(service: Service, *, close_on_shutdown: bool = True) -> FastAPI:
         docs_url=None,  # FastAPI's own page loads Swagger UI from a CDN; ours is vendored
         redoc_url=None,
     )
-    app.state.service = service
-    app.state.access = Access(service.config.server.tokens)
-    origins = service.config.server.cors_origins
+    app.state.api = api
+    app.state.access = Access(config.server.tokens)
+    origins = config.server.cors_origins
     app.add_middleware(RequestGuard, access=app.state.access, origins=origins)
-    if service.config.server.cors_origins:
+    if origins:
         app.add_middleware(
             CORSMiddleware,
-            allow_origins=service.config.server.cors_origins,
+            allow_origins=origins,
             allow_credentials=True,
             allow_methods=["*"],
             allow_headers=["*"],
@@ -74,11 +98,6 @@ def create_app(service: Service, *, close_on_shutdown: bool = True) -> FastAPI:
     async def refused(request: Request, error: RequestValidationError) -> JSONResponse:
         """422 naming each field, its value and the rule, even for a NaN (said as text)."""
         return JSONResponse({"detail": _json_safe(jsonable_encoder(error.errors()))}, 422)
-
-    @app.exception_handler(sqlite3.OperationalError)  # full, read-only: not a bug's error
-    async def catalog_failed(request: Request, error: sqlite3.OperationalError) -> JSONResponse:
-        """The catalog cannot be written (a full disk, read-only): said, not a bare 500."""
-        return JSONResponse({"detail": f"the run catalog cannot be written: {error}"}, 507)
 
     @app.get("/docs", include_in_schema=False)
     async def docs() -> HTMLResponse:
@@ -92,4 +111,5 @@ def create_app(service: Service, *, close_on_shutdown: bool = True) -> FastAPI:
         )
 
     app.mount("/", StaticFiles(directory=web_root(), html=True), name="panel")
+    app.openapi()  # built now, once: a fetch of /openapi.json is then a copy
     return app

@@ -1,12 +1,16 @@
-"""REST under /api/v1: state, settings, transitions, the lock, runs, campaigns, calibrations."""
+"""REST under /api/v1: state, settings, transitions, the lock, runs, campaigns, calibrations.
+
+What the rig last said (`RigLink`) answers every read; control goes to the rig's process as one
+request each, carrying the caller's lock key, and the rig's refusal becomes the HTTP status
+that says it (`STATUS_OF`).
+"""
 
 from __future__ import annotations
 
 import asyncio
 import json
-import threading
+import os
 import time
-from dataclasses import asdict
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -14,7 +18,8 @@ from fastapi import APIRouter, Body, Depends, HTTPException, Request, Response, 
 from fastapi.responses import FileResponse
 from pydantic import BaseModel
 
-from app.api_process.access import LOCK_COOKIE, Caller, lock_key, role, service_of
+from app.api_process.access import LOCK_COOKIE, Caller, api_of, holds_lock, lock_key, role
+from app.api_process.context import Api
 from app.api_process.schemas import (
     AcousticPreview,
     CalibrateHoverRequest,
@@ -22,55 +27,60 @@ from app.api_process.schemas import (
     CampaignReply,
     CampaignSubmitted,
     CampaignText,
+    EstopReply,
     InitializeRequest,
     LimitRefusal,
     LockReply,
     LockRequest,
     LockState,
     ModeReply,
-    RegionReply,
+    ProcessesReply,
+    ProcessReply,
     RunReply,
     StateReply,
     StatusReply,
+    SupervisionReply,
+    VideoReply,
     ViewReply,
-    estimate_json,
 )
 from app.campaigns.spec import CalibrateHoverStep, Campaign, InitializeStep, parse_campaign
 from app.config import AcousticConfig, ControlConfig, DriveConfig, VisionConfig
-from app.limits import LimitViolationError
-from app.loop.commands import (
-    AcousticOff,
-    AcousticOn,
-    Command,
-    Configure,
-    Initialize,
-    Reset,
-    Start,
-    Stop,
-    generator_settings,
-)
-from app.loop.control import FixedTarget
-from app.loop.modes import TransitionRefusedError, allowed
-from app.report.run_report import write_run_report
-from app.rig_process.service import Service
-from drivers.base import InstrumentError
+from app.limits import GeneratorLimits, generator_settings
+from app.loop.modes import Mode, allowed
+from app.protocol import ErrorKind, Op, RigError
+from app.records.catalog import Catalog
 
 COMMAND_TIMEOUT_S = 10.0
+ESTOP_TIMEOUT_S = 3.0  # the rig answers within 1 s, acknowledged by the engine or not
 Observer = Annotated[Caller, Depends(role("observer"))]
 Operator = Annotated[Caller, Depends(role("operator"))]
 router = APIRouter(prefix="/api/v1")
+STATUS_OF: dict[ErrorKind, int] = {
+    ErrorKind.REFUSED: status.HTTP_409_CONFLICT,
+    ErrorKind.LIMIT: status.HTTP_422_UNPROCESSABLE_CONTENT,
+    ErrorKind.INVALID: status.HTTP_422_UNPROCESSABLE_CONTENT,
+    ErrorKind.INSTRUMENT: status.HTTP_503_SERVICE_UNAVAILABLE,
+    ErrorKind.TIMEOUT: status.HTTP_504_GATEWAY_TIMEOUT,
+    ErrorKind.LOCKED: status.HTTP_423_LOCKED,
+    ErrorKind.BUSY: status.HTTP_409_CONFLICT,
+    ErrorKind.NOT_FOUND: status.HTTP_404_NOT_FOUND,
+    ErrorKind.READ_ONLY: status.HTTP_507_INSUFFICIENT_STORAGE,
+    ErrorKind.DISCONNECTED: status.HTTP_503_SERVICE_UNAVAILABLE,
+    ErrorKind.PROTOCOL: status.HTTP_500_INTERNAL_SERVER_ERROR,
+    ErrorKind.FAILED: status.HTTP_500_INTERNAL_SERVER_ERROR,
+}
 
 
-def _service(request: Request) -> Service:
-    return service_of(request)
+def _api(request: Request) -> Api:
+    return api_of(request)
 
 
-ServiceDep = Annotated[Service, Depends(_service)]
+ApiDep = Annotated[Api, Depends(_api)]
 
 
 async def controlling(request: Request, caller: Operator) -> Caller:
-    """An operator holding the lock (423 without it)."""
-    if not service_of(request).lock.holds(lock_key(request)):
+    """An operator holding the lock (423 without it; the rig checks the key again)."""
+    if not holds_lock(api_of(request).link.status.get("lock"), lock_key(request)):
         raise HTTPException(status.HTTP_423_LOCKED, "take the operator lock first (POST /lock)")
     return caller
 
@@ -78,104 +88,77 @@ async def controlling(request: Request, caller: Operator) -> Caller:
 Controller = Annotated[Caller, Depends(controlling)]
 
 
-def _no_campaign(service: Service) -> None:
-    if service.campaigns.active_id is not None:
-        raise HTTPException(
-            status.HTTP_409_CONFLICT,
-            f"campaign {service.campaigns.active_id} is running; pause or abort it first",
-        )
+def refusal(error: RigError) -> HTTPException:
+    """The rig's refusal as the HTTP status that says it, its detail as the API always gave it."""
+    if error.kind == ErrorKind.LIMIT:
+        detail: Any = LimitRefusal.of(error.detail, error.message).model_dump()
+    elif error.kind == ErrorKind.REFUSED:
+        detail = {"message": error.message, "mode": error.detail.get("mode")}
+    else:
+        detail = error.message
+    return HTTPException(STATUS_OF[error.kind], detail)
 
 
-async def _apply(service: Service, command: Command) -> Any:
-    """Send a command to the engine and wait for the frame it applies at."""
-    future = service.command(command)
-    try:
-        return await asyncio.wait_for(asyncio.wrap_future(future), COMMAND_TIMEOUT_S)
-    except TransitionRefusedError as error:
-        raise HTTPException(
-            status.HTTP_409_CONFLICT, {"message": str(error), "mode": error.mode.value}
-        ) from None
-    except LimitViolationError as error:
-        raise HTTPException(
-            status.HTTP_422_UNPROCESSABLE_CONTENT, LimitRefusal.of(error).model_dump()
-        ) from None
-    except ValueError as error:
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(error)) from None
-    except InstrumentError as error:
-        raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE, str(error)) from None
-    except TimeoutError:
-        raise HTTPException(status.HTTP_504_GATEWAY_TIMEOUT, "the engine did not answer") from None
-
-
-async def _transition(service: Service, command: Command) -> ModeReply:
-    _no_campaign(service)
-    return ModeReply(mode=str(await _apply(service, command)))
+async def ask(
+    api: Api,
+    op: Op,
+    args: dict[str, Any] | None = None,
+    request: Request | None = None,
+    timeout_s: float = COMMAND_TIMEOUT_S,
+) -> dict[str, Any]:
+    """One request to the rig (with the caller's lock key if `request` is given); a refusal
+    raised as its HTTP status. At most a few wait for the engine at once."""
+    key = None if request is None else lock_key(request)
+    async with api.commands:
+        try:
+            return await api.link.request(op, args, lock=key, timeout_s=timeout_s)
+        except RigError as error:
+            raise refusal(error) from None
 
 
 # --- state -----------------------------------------------------------------------------------
 
 
-def _view(service: Service) -> ViewReply:
-    vision = service.engine.vision
-    return ViewReply(
-        xy=RegionReply(**asdict(vision.xy)),
-        xz=RegionReply(**asdict(vision.xz)),
-        mm_per_px=vision.mm_per_px,
-        x_origin_mm=vision.x_origin_mm,
-        y_sign=vision.y_sign,
-        z_sign=vision.z_sign,
-    )
-
-
-def _lock(service: Service, request: Request) -> LockState | None:
-    held = service.lock.held
-    if held is None:
-        return None
-    yours = service.lock.holds(lock_key(request))
-    return LockState(holder=held.holder, since_s=held.since_s, by=held.by, yours=yours)
-
-
 @router.get("/state")
-async def state(request: Request, service: ServiceDep, caller: Observer) -> StateReply:
-    engine, rig, config = service.engine, service.rig, service.engine.config
-    last = engine.last
-    coils, generator = rig.coils.limits, rig.generator.limits
-    recorder = service.recorder
-    mode = engine.mode
+async def state(request: Request, api: ApiDep, caller: Observer) -> StateReply:
+    link = api.link
+    rig, status_, engine = link.rig, link.status, link.engine
+    telemetry = engine.telemetry or {}
+    held = status_.get("lock")
+    lock = None
+    if held is not None:
+        yours = holds_lock(held, lock_key(request))
+        lock = LockState(holder=held["holder"], since_s=held["since_s"], by=held["by"], yours=yours)
+    campaign = status_.get("campaign")
+    video = api.video
     return StateReply(
-        mode=mode.value,
-        allowed=[t.value for t in allowed(mode)],
+        mode=engine.mode,
+        allowed=[t.value for t in allowed(Mode(engine.mode))],
         frame=engine.frame,
         time_s=engine.time_s,
         fault=engine.fault,
-        target_mm=None if last is None else last.target_mm,
-        estimate=None if last is None else estimate_json(last),
-        instruments={
-            "coils": {
-                "simulated": config.coils.simulated,
-                "update_latency_s": rig.coils.update_latency_s,
-            },
-            "generator": {
-                "simulated": config.generator.simulated,
-                "transducer": config.transducer.profile,
-            },
-            "camera": {"backend": config.camera.backend, "fps": config.camera.fps},
-        },
-        limits={
-            "field_max_mt": coils.field_max_t * 1e3,
-            "coil_current_limit_a": coils.current_limit_a,
-            "daq_range_v": coils.daq_range_v,
-            "rf_max_input_vpp": generator.rf_max_input_vpp,
-            "transducer_max_vpp": generator.transducer_max_vpp,
-            "transducer_power_max_mw": generator.power_max_w * 1e3,
-            "transducer_band_hz": generator.transducer_band_hz,
-        },
-        view=_view(service),
-        lock=_lock(service, request),
+        target_mm=telemetry.get("target_mm"),
+        estimate=telemetry.get("estimate"),
+        instruments=rig["instruments"],
+        limits=rig["limits"],
+        view=ViewReply.model_validate(rig["view"]),
+        lock=lock,
         caller=CallerReply(role=caller.role, name=caller.name),
-        read_only=service.read_only,
-        active_run=None if recorder.active is None else recorder.active.id,
-        active_campaign=service.campaigns.active_id,
+        read_only=status_.get("read_only"),
+        active_run=status_.get("active_run"),
+        active_campaign=None if campaign is None else campaign["id"],
+        rig_connected=link.connected.is_set(),
+        supervision=SupervisionReply.model_validate(rig["supervision"]),
+        processes=ProcessesReply(
+            rig=ProcessReply.model_validate(rig["process"]),
+            api=ProcessReply(pid=os.getpid(), priority=api.priority),
+        ),
+        video=VideoReply(
+            display_fps=api.config.server.display_fps,
+            clients=0 if video is None else video.clients,
+            frames_shown=0 if video is None else video.frames_shown,
+            jpegs_encoded=0 if video is None else video.jpegs_encoded,
+        ),
     )
 
 
@@ -190,13 +173,12 @@ SECTIONS: dict[str, tuple[str, type[BaseModel]]] = {
 
 
 def _settings_routes(name: str, section: str, model: type[BaseModel]) -> None:
-    async def read(service: ServiceDep, _: Observer) -> Any:
-        return getattr(service.engine.config, section)
+    async def read(api: ApiDep, _: Observer) -> Any:
+        return api.link.status["settings"][section]
 
-    async def write(settings: Any, service: ServiceDep, _: Controller) -> Any:
-        _no_campaign(service)
-        await _apply(service, Configure(**{section: settings}))
-        return getattr(service.engine.config, section)
+    async def write(settings: Any, request: Request, api: ApiDep, _: Controller) -> Any:
+        args = {"section": section, "settings": settings.model_dump(mode="json")}
+        return (await ask(api, Op.CONFIGURE, args, request))["settings"]
 
     write.__annotations__["settings"] = model  # the body's model, for validation and the docs
 
@@ -222,18 +204,16 @@ for _name, (_section, _model) in SECTIONS.items():
 
 
 @router.post("/settings/acoustic/preview")
-async def acoustic_preview(
-    settings: AcousticConfig, service: ServiceDep, _: Observer
-) -> AcousticPreview:
+async def acoustic_preview(settings: AcousticConfig, api: ApiDep, _: Observer) -> AcousticPreview:
     """What a waveform would do to the transducer, against the limits; nothing is applied."""
-    limits = service.rig.generator.limits
+    limits = GeneratorLimits(**api.link.rig["generator_limits"])
     candidate = generator_settings(settings)
     drive = limits.drive(candidate)
-    refusal = None
+    refused = None
     try:
         limits.check(candidate)
     except ValueError as error:
-        refusal = str(error)
+        refused = str(error)
     return AcousticPreview(
         generator_vpp=drive.generator_vpp,
         transducer_vpp=drive.transducer_vpp,
@@ -242,61 +222,70 @@ async def acoustic_preview(
         transducer_max_vpp=limits.transducer_max_vpp,
         mean_power_max_mw=limits.power_max_w * 1e3,
         rf_max_input_vpp=limits.rf_max_input_vpp,
-        allowed=refusal is None,
-        refusal=refusal,
+        allowed=refused is None,
+        refusal=refused,
     )
 
 
 # --- transitions -----------------------------------------------------------------------------
 
 
+async def _mode(
+    api: Api, op: Op, request: Request, args: dict[str, Any] | None = None
+) -> ModeReply:
+    return ModeReply(mode=(await ask(api, op, args, request))["mode"])
+
+
 @router.post("/initialize", responses={409: {}, 422: {}})
-async def initialize(body: InitializeRequest, service: ServiceDep, _: Controller) -> ModeReply:
-    command = Initialize(FixedTarget(body.target_mm), body.threshold_mm, body.timeout_s)
-    return await _transition(service, command)
+async def initialize(
+    body: InitializeRequest, request: Request, api: ApiDep, _: Controller
+) -> ModeReply:
+    return await _mode(api, Op.INITIALIZE, request, body.model_dump())
 
 
 @router.post("/start")
-async def start(service: ServiceDep, _: Controller) -> ModeReply:
-    return await _transition(service, Start())
+async def start(request: Request, api: ApiDep, _: Controller) -> ModeReply:
+    return await _mode(api, Op.START, request)
 
 
 @router.post("/acoustic/on")
-async def acoustic_on(service: ServiceDep, _: Controller) -> ModeReply:
-    return await _transition(service, AcousticOn())
+async def acoustic_on(request: Request, api: ApiDep, _: Controller) -> ModeReply:
+    return await _mode(api, Op.ACOUSTIC_ON, request)
 
 
 @router.post("/acoustic/off")
-async def acoustic_off(service: ServiceDep, _: Controller) -> ModeReply:
-    return await _transition(service, AcousticOff())
+async def acoustic_off(request: Request, api: ApiDep, _: Controller) -> ModeReply:
+    return await _mode(api, Op.ACOUSTIC_OFF, request)
 
 
 @router.post("/reset")
-async def reset(service: ServiceDep, _: Controller) -> ModeReply:
-    return await _transition(service, Reset())
+async def reset(request: Request, api: ApiDep, _: Controller) -> ModeReply:
+    return await _mode(api, Op.RESET, request)
 
 
 @router.post("/stop")
-async def stop(service: ServiceDep, _: Controller) -> ModeReply:
+async def stop(request: Request, api: ApiDep, _: Controller) -> ModeReply:
     """Back to IDLE from anywhere; a running campaign is aborted."""
-    service.campaigns.abort_active()
-    return ModeReply(mode=str(await _apply(service, Stop())))
+    return await _mode(api, Op.STOP, request)
 
 
 @router.post("/estop")
-async def estop(service: ServiceDep, caller: Operator) -> ModeReply:
-    """Emergency stop: any operator, lock or not; aborts the campaign, outputs off, and latches
-    FAULT (its cause names the caller) until a reset."""
-    future = service.emergency_stop(caller.name)
-    return ModeReply(mode=str(await asyncio.wait_for(asyncio.wrap_future(future), 10.0)))
+async def estop(api: ApiDep, caller: Operator) -> EstopReply:
+    """Emergency stop: any operator, lock or not, in one message to the rig; aborts the
+    campaign, outputs off, and latches FAULT (its cause names the caller) until a reset. If
+    the engine has not acknowledged within two frames, the rig switches the outputs off past
+    it (`outputs_off_from_outside`). It never waits behind other requests."""
+    try:
+        reply = await api.link.request(Op.ESTOP, {"by": caller.name}, timeout_s=ESTOP_TIMEOUT_S)
+    except RigError as error:
+        raise refusal(error) from None
+    return EstopReply.model_validate(reply)
 
 
 @router.post("/record", responses={507: {}})
-async def record(service: ServiceDep, _: Controller) -> StatusReply:
+async def record(request: Request, api: ApiDep, _: Controller) -> StatusReply:
     """Start recording now (otherwise a run starts when INITIALIZE reaches its target)."""
-    _writable(service)
-    service.recorder.request_start()
-    return StatusReply(status="recording requested")
+    return StatusReply(status=(await ask(api, Op.RECORD, None, request))["status"])
 
 
 # --- the lock --------------------------------------------------------------------------------
@@ -305,29 +294,22 @@ async def record(service: ServiceDep, _: Controller) -> StatusReply:
 @router.post("/lock", responses={409: {}})
 async def take_lock(
     response: Response,
-    service: ServiceDep,
+    api: ApiDep,
     caller: Operator,
     body: Annotated[LockRequest | None, Body()] = None,
 ) -> LockReply:
     body = body or LockRequest()
-    try:
-        lock, displaced = service.lock.take(body.holder or caller.name, caller.name, body.force)
-    except PermissionError as error:
-        raise HTTPException(status.HTTP_409_CONFLICT, str(error)) from None
-    if displaced is not None:
-        service.note("lock_forced", holder=lock.holder, by=lock.by, displaced=displaced.holder)
-    response.set_cookie(LOCK_COOKIE, lock.key, httponly=True, samesite="strict")
-    return LockReply(key=lock.key, holder=lock.holder, since_s=lock.since_s)
+    args = {"holder": body.holder or caller.name, "by": caller.name, "force": body.force}
+    lock = await ask(api, Op.LOCK_TAKE, args)
+    response.set_cookie(LOCK_COOKIE, lock["key"], httponly=True, samesite="strict")
+    return LockReply.model_validate(lock)
 
 
 @router.delete("/lock")
 async def release_lock(
-    request: Request, response: Response, service: ServiceDep, _: Operator
+    request: Request, response: Response, api: ApiDep, _: Operator
 ) -> StatusReply:
-    try:
-        service.lock.release(lock_key(request))
-    except PermissionError as error:
-        raise HTTPException(status.HTTP_423_LOCKED, str(error)) from None
+    await ask(api, Op.LOCK_RELEASE, {"key": lock_key(request)})
     response.delete_cookie(LOCK_COOKIE)
     return StatusReply(status="released")
 
@@ -335,23 +317,29 @@ async def release_lock(
 # --- runs ------------------------------------------------------------------------------------
 
 
-def _run_directory(service: Service, run_id: str) -> tuple[dict[str, Any], Path]:
-    run = service.catalog.run(run_id)
+def _catalog(api: Api) -> Catalog:
+    if api.catalog is None:
+        raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE, "the API is starting")
+    return api.catalog
+
+
+def _run_directory(api: Api, run_id: str) -> tuple[dict[str, Any], Path]:
+    run = _catalog(api).run(run_id)
     if run is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no run {run_id}")
     return run, Path(run["directory"])
 
 
 @router.get("/runs")
-async def runs(service: ServiceDep, _: Observer) -> list[RunReply]:
+async def runs(api: ApiDep, _: Observer) -> list[RunReply]:
     return [
-        RunReply(**{k: v for k, v in r.items() if k != "directory"}) for r in service.catalog.runs()
+        RunReply(**{k: v for k, v in r.items() if k != "directory"}) for r in _catalog(api).runs()
     ]
 
 
 @router.get("/runs/{run_id}")
-async def run(run_id: str, service: ServiceDep, _: Observer) -> RunReply:
-    record, directory = _run_directory(service, run_id)
+async def run(run_id: str, api: ApiDep, _: Observer) -> RunReply:
+    record, directory = _run_directory(api, run_id)
     files = sorted(str(p.relative_to(directory)) for p in directory.rglob("*") if p.is_file())
     try:
         header = json.loads((directory / "run.json").read_text())
@@ -362,37 +350,29 @@ async def run(run_id: str, service: ServiceDep, _: Observer) -> RunReply:
 
 
 @router.get("/runs/{run_id}/report", responses={404: {}, 409: {}, 507: {}})
-async def run_report(run_id: str, service: ServiceDep, _: Observer) -> dict[str, Any]:
+async def run_report(run_id: str, api: ApiDep, _: Observer) -> dict[str, Any]:
     """The run's report (report.json's numbers, `app.report`), made once the run has ended and
     kept in its directory as `report/` (report.html, the PNGs: under `files/report/`); made
     again when the run's table is newer. 409 while the run is being recorded."""
-    record, directory = _run_directory(service, run_id)
+    record, directory = _run_directory(api, run_id)
     if record["status"] == "running":
         raise HTTPException(status.HTTP_409_CONFLICT, f"run {run_id} is still being recorded")
-    made = directory / "report" / "report.json"
-    table = directory / "telemetry.csv"
-    if made.is_file() and (not table.exists() or made.stat().st_mtime >= table.stat().st_mtime):
-        report: dict[str, Any] = json.loads(made.read_text())
-    else:
-        _writable(service)
-        try:
-            report = await asyncio.to_thread(_make_report, directory)
-        except ValueError as error:
-            raise HTTPException(status.HTTP_409_CONFLICT, str(error)) from None
+    try:
+        report = await api.reports.report(directory)
+    except ValueError as error:
+        raise HTTPException(status.HTTP_409_CONFLICT, str(error)) from None
+    except RigError as error:
+        raise refusal(error) from None
+    except OSError as error:
+        raise HTTPException(
+            status.HTTP_507_INSUFFICIENT_STORAGE, f"the report cannot be written: {error}"
+        ) from None
     return report | {"html": f"{router.prefix}/runs/{run_id}/files/report/report.html"}
 
 
-_reporting = threading.Lock()  # one report at a time: each takes a core for a second or so
-
-
-def _make_report(directory: Path) -> dict[str, Any]:
-    with _reporting:
-        return write_run_report(directory)
-
-
 @router.get("/runs/{run_id}/files/{name:path}")
-async def run_file(run_id: str, name: str, service: ServiceDep, _: Observer) -> FileResponse:
-    root = _run_directory(service, run_id)[1].resolve()
+async def run_file(run_id: str, name: str, api: ApiDep, _: Observer) -> FileResponse:
+    root = _run_directory(api, run_id)[1].resolve()
     try:
         path = (root / name).resolve()
     except (ValueError, OSError):  # a NUL in the name, a name too long
@@ -405,53 +385,46 @@ async def run_file(run_id: str, name: str, service: ServiceDep, _: Observer) -> 
 # --- campaigns -------------------------------------------------------------------------------
 
 
-def _campaign_reply(service: Service, record: dict[str, Any]) -> CampaignReply:
-    queue = service.campaigns
-    active = record["id"] == queue.active_id
-    since_s = queue.active_since_s
+def _campaign_reply(api: Api, record: dict[str, Any]) -> CampaignReply:
+    active = api.link.status.get("campaign") or {}
+    running = record["id"] == active.get("id")
+    since_s = active.get("since_s")
     return CampaignReply(
-        action=queue.active_action if active else None,
-        elapsed_s=time.time() - since_s if active and since_s is not None else None,
+        action=active.get("action") if running else None,
+        elapsed_s=time.time() - since_s if running and since_s is not None else None,
         id=record["id"],
         name=record["name"],
         status=record["status"],
         submitted_at=record["submitted_at"],
         step=record["step"],
         steps=record["steps"],
-        runs=service.catalog.campaign_runs(record["id"]),
+        runs=_catalog(api).campaign_runs(record["id"]),
         results=record["results"],
     )
 
 
-def _writable(service: Service) -> None:
-    """507 while the data disk is full: nothing new can be recorded or queued."""
-    if service.read_only is not None:
-        raise HTTPException(
-            status.HTTP_507_INSUFFICIENT_STORAGE,
-            f"read-only: {service.read_only}; make room and restart helixlab",
-        )
-
-
-def _queue(service: Service, campaign: Campaign) -> CampaignSubmitted:
-    _writable(service)
-    try:
-        return CampaignSubmitted(id=service.campaigns.submit(campaign), status="queued")
-    except OverflowError as error:
-        raise HTTPException(status.HTTP_409_CONFLICT, str(error)) from None
+async def _queue(api: Api, campaign: Campaign, request: Request) -> CampaignSubmitted:
+    args = {
+        "name": campaign.name,
+        "spec": campaign.model_dump(mode="json"),
+        "steps": len(campaign.expanded()),
+    }
+    submitted = await ask(api, Op.CAMPAIGN_SUBMIT, args, request)
+    return CampaignSubmitted(id=submitted["id"], status="queued")
 
 
 @router.post("/campaigns", status_code=status.HTTP_201_CREATED, responses={409: {}, 507: {}})
 async def submit_campaign(
-    campaign: Campaign, service: ServiceDep, _: Controller
+    campaign: Campaign, request: Request, api: ApiDep, _: Controller
 ) -> CampaignSubmitted:
     """Queue a campaign (the campaign file's format); it runs when those before it are done."""
-    return _queue(service, campaign)
+    return await _queue(api, campaign, request)
 
 
 @router.delete("/campaigns")
-async def clear_campaigns(service: ServiceDep, _: Controller) -> StatusReply:
+async def clear_campaigns(request: Request, api: ApiDep, _: Controller) -> StatusReply:
     """Abort every campaign still waiting (queued or paused); the running one goes on."""
-    cleared = service.campaigns.clear()
+    cleared = (await ask(api, Op.CAMPAIGN_CLEAR, None, request))["cleared"]
     return StatusReply(status=f"cleared {cleared}")
 
 
@@ -459,47 +432,40 @@ async def clear_campaigns(service: ServiceDep, _: Controller) -> StatusReply:
     "/campaigns/text", status_code=status.HTTP_201_CREATED, responses={409: {}, 422: {}, 507: {}}
 )
 async def submit_campaign_text(
-    body: CampaignText, service: ServiceDep, _: Controller
+    body: CampaignText, request: Request, api: ApiDep, _: Controller
 ) -> CampaignSubmitted:
     """Queue a campaign from a file's text (TOML or JSON), as the panel uploads it."""
     try:
-        campaign = parse_campaign(body.text, body.format)
+        campaign = await asyncio.to_thread(parse_campaign, body.text, body.format)
     except ValueError as error:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(error)) from None
-    return _queue(service, campaign)
+    return await _queue(api, campaign, request)
 
 
 @router.get("/campaigns")
-async def campaigns(service: ServiceDep, _: Observer) -> list[CampaignReply]:
-    return [_campaign_reply(service, r) for r in service.catalog.campaigns()]
+async def campaigns(api: ApiDep, _: Observer) -> list[CampaignReply]:
+    return [_campaign_reply(api, r) for r in _catalog(api).campaigns()]
 
 
 @router.get("/campaigns/{campaign_id}")
-async def campaign(campaign_id: str, service: ServiceDep, _: Observer) -> CampaignReply:
-    record = service.catalog.campaign(campaign_id)
+async def campaign(campaign_id: str, api: ApiDep, _: Observer) -> CampaignReply:
+    record = _catalog(api).campaign(campaign_id)
     if record is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no campaign {campaign_id}")
-    return _campaign_reply(service, record)
+    return _campaign_reply(api, record)
 
 
 @router.post("/campaigns/{campaign_id}/{action}")
 async def campaign_action(
     campaign_id: str,
     action: Literal["pause", "resume", "abort"],
-    service: ServiceDep,
+    request: Request,
+    api: ApiDep,
     _: Controller,
 ) -> CampaignSubmitted:
-    act = {
-        "pause": service.campaigns.pause,
-        "resume": service.campaigns.resume,
-        "abort": service.campaigns.abort,
-    }[action]
-    try:
-        act(campaign_id)
-    except KeyError:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no campaign {campaign_id}") from None
-    record = service.catalog.campaign(campaign_id) or {}
-    return CampaignSubmitted(id=campaign_id, status=str(record.get("status")))
+    op = {"pause": Op.CAMPAIGN_PAUSE, "resume": Op.CAMPAIGN_RESUME, "abort": Op.CAMPAIGN_ABORT}
+    done = await ask(api, op[action], {"id": campaign_id}, request)
+    return CampaignSubmitted(id=campaign_id, status=str(done["status"]))
 
 
 # --- calibrations ----------------------------------------------------------------------------
@@ -507,7 +473,7 @@ async def campaign_action(
 
 @router.post("/calibrate/hover", status_code=status.HTTP_201_CREATED, responses={409: {}, 507: {}})
 async def calibrate_hover(
-    body: CalibrateHoverRequest, service: ServiceDep, _: Controller
+    body: CalibrateHoverRequest, request: Request, api: ApiDep, _: Controller
 ) -> CampaignSubmitted:
     """Queue the hover calibration: a campaign that brings the swimmer to `target_mm` (default:
     where it is seen now), which opens a recorded run, then measures its axial velocity at
@@ -516,8 +482,10 @@ async def calibrate_hover(
     them. The rig is stopped at the end, as after any campaign."""
     target = body.target_mm
     if target is None:
-        last = service.engine.last
-        target = None if last is None or last.estimate is None else last.estimate.position_mm
+        seen = (api.link.engine.telemetry or {}).get("estimate") or {}
+        x, y, z = seen.get("x_mm"), seen.get("y_mm"), seen.get("z_mm")
+        if x is not None and y is not None and z is not None:
+            target = (x, y, z)
     if target is None:
         raise HTTPException(
             status.HTTP_409_CONFLICT,
@@ -525,4 +493,5 @@ async def calibrate_hover(
         )
     hold = InitializeStep(action="initialize", target_mm=target)
     measure = CalibrateHoverStep.model_validate(body.model_dump(exclude={"target_mm"}))
-    return _queue(service, Campaign(name="calibrate hover", steps=[hold, measure]))
+    campaign = Campaign(name="calibrate hover", steps=[hold, measure])
+    return await _queue(api, campaign, request)

@@ -4,23 +4,23 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, Field
 
 from app.campaigns.spec import CalibrateHoverStep
-from app.limits import LimitViolationError
-from app.loop.modes import allowed
-from app.loop.telemetry import Event, Snapshot
+from app.protocol import InitializeArgs
 
 
 class ModeReply(BaseModel):
     mode: str
 
 
-class InitializeRequest(BaseModel):
-    model_config = ConfigDict(allow_inf_nan=False)
-    target_mm: tuple[float, float, float]  # also checked against the channel and the view
-    threshold_mm: float = Field(0.1, gt=0, le=10)
-    timeout_s: float = Field(60.0, gt=0, le=3_600)
+class EstopReply(ModeReply):
+    # the engine had not acknowledged within two frames: the outputs were switched off past it
+    outputs_off_from_outside: bool = False
+
+
+class InitializeRequest(InitializeArgs):
+    """Where to steer the swimmer, how close counts as there, and for how long to try."""
 
 
 class CalibrateHoverRequest(CalibrateHoverStep):
@@ -50,14 +50,8 @@ class LimitRefusal(BaseModel):
     message: str
 
     @classmethod
-    def of(cls, error: LimitViolationError) -> LimitRefusal:
-        return cls(
-            limit=error.limit,
-            value=error.value,
-            maximum=error.maximum,
-            unit=error.unit,
-            message=str(error),
-        )
+    def of(cls, detail: dict[str, Any], message: str) -> LimitRefusal:
+        return cls(**detail, message=message)
 
 
 class AcousticPreview(BaseModel):
@@ -147,6 +141,34 @@ class CallerReply(BaseModel):
     name: str
 
 
+class SupervisionReply(BaseModel):
+    """What watches the rig, and how long a silence it takes for a hang (and why that long)."""
+
+    supervised: bool
+    heartbeat_limit_ms: float
+    heartbeat_limit_reason: str
+    engine_timeout_ms: float
+
+
+class ProcessReply(BaseModel):
+    pid: int
+    priority: str  # its scheduling, in words (nice value or SCHED_RR)
+
+
+class ProcessesReply(BaseModel):
+    rig: ProcessReply
+    api: ProcessReply
+
+
+class VideoReply(BaseModel):
+    """The video shown to clients: at `display_fps`, each frame encoded once for all."""
+
+    display_fps: float
+    clients: int
+    frames_shown: int
+    jpegs_encoded: int
+
+
 class StateReply(BaseModel):
     mode: str
     allowed: list[str]  # the transitions the state machine allows now
@@ -163,67 +185,10 @@ class StateReply(BaseModel):
     read_only: str | None = None  # why nothing can be recorded or queued (disk full)
     active_run: str | None
     active_campaign: str | None
+    rig_connected: bool = True  # False while the API has lost the rig's process
+    supervision: SupervisionReply
+    processes: ProcessesReply
+    video: VideoReply
 
 
 Role = Literal["observer", "operator"]
-
-
-def estimate_json(snapshot: Snapshot) -> dict[str, Any] | None:
-    e = snapshot.estimate
-    if e is None:
-        return None
-    return {
-        "found": e.found,
-        "x_mm": e.x_mm,
-        "y_mm": e.y_mm,
-        "z_mm": e.z_mm,
-        "found_xy": e.found_xy,
-        "found_xz": e.found_xz,
-        "x_disagreement_mm": e.x_disagreement_mm,
-    }
-
-
-def telemetry_json(s: Snapshot) -> dict[str, Any]:
-    f = s.field_command
-    transducer = None
-    if s.transducer is not None:
-        t = s.transducer
-        burst = None if t.burst is None else {"cycles": t.burst.cycles, "rate_hz": t.burst.rate_hz}
-        transducer = {
-            "frequency_hz": t.frequency_hz,
-            "amplitude_vpp": t.amplitude_vpp,
-            "burst": burst,
-        }
-    return {
-        "type": "telemetry",
-        "frame": s.frame,
-        "time_s": s.time_s,
-        "mode": s.mode.value,
-        "allowed": [t.value for t in allowed(s.mode)],
-        "estimate": estimate_json(s),
-        "target_mm": s.target_mm,
-        "threshold_mm": s.threshold_mm,
-        "error_mm": s.error_mm,
-        "field": {
-            "field_mt": f.field_t * 1e3,
-            "frequency_hz": f.frequency_hz,
-            "tilt_y": f.tilt_y,
-            "tilt_z": f.tilt_z,
-        },
-        "coil_current_amplitude_a": s.coil_current_amplitude_a,
-        "transducer": transducer,
-        "fault": s.fault,
-        "loop_latency_ms": s.loop_latency_s * 1e3,
-        "truth_com_mm": s.truth_com_mm,
-        "truth_silhouette_mm": {"xy": s.truth_silhouette_xy_mm, "xz": s.truth_silhouette_xz_mm},
-    }
-
-
-def event_json(e: Event) -> dict[str, Any]:
-    return {
-        "type": "event",
-        "frame": e.frame,
-        "time_s": e.time_s,
-        "kind": e.kind,
-        "detail": e.detail,
-    }

@@ -1,31 +1,36 @@
-"""uvicorn around the service, with stopping made safe: a stop signal switches the outputs off
-first (through the engine, or past it if it hangs), and clients get `GRACE_S` to finish, so a
-client that never reads cannot keep the transducer on or the process alive."""
+"""uvicorn for the API, with stopping bounded: clients get `GRACE_S` to finish once a stop signal
+came, so a client that never reads cannot keep the process alive. In one process with the rig
+(`helixlab serve --no-supervisor`), `on_stop` switches the outputs off first."""
 
 from __future__ import annotations
 
 import signal
+from collections.abc import Callable
 from types import FrameType
 from typing import Any
 
 import uvicorn
 
-from app.rig_process.service import Service
-
 GRACE_S = 2  # seconds clients get to finish once a stop signal came
 
 
-class SafeServer(uvicorn.Server):
-    def __init__(self, app: Any, service: Service, *, host: str, port: int) -> None:
+class ApiServer(uvicorn.Server):
+    def __init__(
+        self,
+        app: Any,
+        *,
+        host: str,
+        port: int,
+        on_stop: Callable[[str], None] | None = None,
+    ) -> None:
         config = uvicorn.Config(
             app, host=host, port=port, log_level="warning", timeout_graceful_shutdown=GRACE_S
         )
         super().__init__(config)
-        self._service = service
-        self._made_safe = False
+        self._on_stop = on_stop
 
     def handle_exit(self, sig: int, frame: FrameType | None) -> None:
-        if not self._made_safe:
-            self._made_safe = True
-            self._service.make_safe(f"signal {signal.Signals(sig).name}")
+        on_stop, self._on_stop = self._on_stop, None
+        if on_stop is not None:
+            on_stop(f"signal {signal.Signals(sig).name}")
         super().handle_exit(sig, frame)

@@ -1,35 +1,24 @@
-"""WebSockets: telemetry (state changes, events, per-frame snapshots) and JPEG video.
+"""WebSockets: telemetry (events and snapshots) and JPEG video, at the display's rate.
 
-A video message is the frame's number (8 bytes, big-endian, unsigned) and then its JPEG, so a
-client can draw its own overlay from the telemetry of the same frame.
+A telemetry message is the rig's own encoding, forwarded as it came. A video message is the
+frame's number (8 bytes, big-endian, unsigned) and then its JPEG, so a client can draw its own
+overlay from the telemetry of the same frame.
 
-Each client holds only the latest snapshot; a slow client skips frames, never slows the
-engine (the engine thread hands each message to the event loop once, `service.Hub`).
+Each client holds only the latest snapshot and frame; a slow client skips them, never slows
+anyone else, and nothing a client does reaches the rig's process.
 """
 
 from __future__ import annotations
 
 import asyncio
-import struct
 
-import cv2
-import numpy as np
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect, status
-from numpy.typing import NDArray
 
-from app.api_process.access import same_origin, service_of, websocket_caller
-from app.api_process.schemas import event_json, telemetry_json
-from app.loop.telemetry import Snapshot
-from app.loop.vision import VisionSettings
-from app.rig_process.service import Subscriber
+from app.api_process.access import api_of, same_origin, websocket_caller
 
 router = APIRouter(prefix="/api/v1/ws")
-JPEG_QUALITY = 85
-GREEN, RED, BLUE = (0, 200, 0), (0, 0, 255), (255, 128, 0)
-FRAME_NUMBER = struct.Struct(">Q")  # the header of every video message
-
-
-MAX_EVERY = 3600  # one snapshot in 3600: two minutes at 30 fps
+MAX_EVERY = 3600  # one in 3600: two minutes at 30 fps
+MAX_FPS = 1000.0
 
 
 async def _decimation(websocket: WebSocket) -> int | None:
@@ -42,8 +31,24 @@ async def _decimation(websocket: WebSocket) -> int | None:
     return None
 
 
+async def _rate(websocket: WebSocket, default_fps: float) -> float | None:
+    """`max_fps` from the query (the display's rate by default); a bad one closes the socket."""
+    text = websocket.query_params.get("max_fps")
+    if text is None:
+        return default_fps
+    try:
+        fps = float(text)
+    except ValueError:
+        fps = -1.0
+    if 0 < fps <= MAX_FPS:
+        return fps
+    reason = f"max_fps must be a number above 0, at most {MAX_FPS:g}, not {text[:20]!r}"
+    await websocket.close(code=status.WS_1008_POLICY_VIOLATION, reason=reason)
+    return None
+
+
 async def _accepted(websocket: WebSocket) -> bool:
-    allowed = service_of(websocket).config.server.cors_origins
+    allowed = api_of(websocket).config.server.cors_origins
     if not same_origin(websocket.headers, allowed):
         await websocket.close(
             code=status.WS_1008_POLICY_VIOLATION, reason="a WebSocket from another site"
@@ -58,88 +63,53 @@ async def _accepted(websocket: WebSocket) -> bool:
     return True
 
 
-async def _latest(subscriber: Subscriber) -> None:
-    await subscriber.ready.wait()
-    subscriber.ready.clear()
+async def _next(ready: asyncio.Event) -> None:
+    await ready.wait()
+    ready.clear()
 
 
 @router.websocket("/telemetry")
 async def telemetry(websocket: WebSocket) -> None:
-    """`every=n` (1–3600): one snapshot in n (events always)."""
+    """Every event, and the snapshot of one frame in `every` (1–3600), at most `max_fps` a
+    second (default: `[server] display_fps`; up to 1000, beyond the camera's rate: all)."""
     if not await _accepted(websocket) or (every := await _decimation(websocket)) is None:
         return
-    hub = service_of(websocket).hub
-    subscriber = hub.attach(every)
+    api = api_of(websocket)
+    if (max_fps := await _rate(websocket, api.config.server.display_fps)) is None:
+        return
+    client = api.link.attach(every, max_fps)
     try:
         while True:
-            await _latest(subscriber)
-            while subscriber.events:
-                await websocket.send_json(event_json(subscriber.events.popleft()))
-            snapshot, subscriber.latest = subscriber.latest, None
+            await _next(client.ready)
+            while client.events:
+                await websocket.send_text(client.events.popleft())
+            snapshot, client.latest = client.latest, None
             if snapshot is not None:
-                await websocket.send_json(telemetry_json(snapshot))
+                await websocket.send_text(snapshot)
     except (WebSocketDisconnect, RuntimeError):
         pass
     finally:
-        hub.detach(subscriber)
-
-
-def overlay(
-    snapshot: Snapshot, image: NDArray[np.uint8], settings: VisionSettings
-) -> NDArray[np.uint8]:
-    """The frame in colour with the two regions, the detected swimmer and the target."""
-    picture = np.asarray(cv2.cvtColor(image, cv2.COLOR_GRAY2BGR), dtype=np.uint8)
-    xy, xz, mm_per_px = settings.xy, settings.xz, settings.mm_per_px
-    for region in (xy, xz):
-        cv2.rectangle(
-            picture,
-            (region.x, region.y),
-            (region.x + region.width - 1, region.y + region.height - 1),
-            BLUE,
-            1,
-        )
-
-    def mark(position: tuple[float, float, float], colour: tuple[int, int, int]) -> None:
-        """At the pixels the vision's formula maps `position` to, in both views."""
-        x, y, z = position
-        for region, lateral, sign in ((xy, y, settings.y_sign), (xz, z, settings.z_sign)):
-            column = region.x + (x - settings.x_origin_mm) / mm_per_px
-            row = region.y + 0.5 * (region.height - 1) + sign * lateral / mm_per_px
-            cv2.drawMarker(picture, (round(column), round(row)), colour, cv2.MARKER_CROSS, 15, 2)
-
-    if snapshot.estimate is not None and snapshot.estimate.position_mm is not None:
-        mark(snapshot.estimate.position_mm, GREEN)
-    if snapshot.target_mm is not None:
-        mark(snapshot.target_mm, RED)
-    return picture
+        api.link.detach(client)
 
 
 @router.websocket("/video")
 async def video(websocket: WebSocket, overlay_on: bool = False) -> None:
-    """JPEG frames as binary messages, `every=n` (1–3600) one in n; `overlay_on=true` draws
-    regions, swimmer and target."""
+    """JPEG frames as binary messages at the display's rate (`[server] display_fps`), `every=n`
+    (1–3600) one in n of them; `overlay_on=true` draws regions, swimmer and target."""
     if not await _accepted(websocket) or (every := await _decimation(websocket)) is None:
         return
-    service = service_of(websocket)
-    settings = service.engine.vision
-    subscriber = service.hub.attach(every)
+    hub = api_of(websocket).video
+    if hub is None:
+        await websocket.close(code=status.WS_1013_TRY_AGAIN_LATER, reason="starting")
+        return
+    client = hub.attach(overlay_on, every)
     try:
         while True:
-            await _latest(subscriber)
-            subscriber.events.clear()
-            snapshot, subscriber.latest = subscriber.latest, None
-            if snapshot is None or snapshot.image is None:
-                continue
-
-            def encode(s: Snapshot = snapshot, image: NDArray[np.uint8] = snapshot.image) -> bytes:
-                picture = overlay(s, image, settings) if overlay_on else image
-                ok, data = cv2.imencode(".jpg", picture, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
-                return FRAME_NUMBER.pack(s.frame) + bytes(data) if ok else b""
-
-            message = await asyncio.to_thread(encode)
-            if message:
+            await _next(client.ready)
+            message, client.latest = client.latest, None
+            if message is not None:
                 await websocket.send_bytes(message)
     except (WebSocketDisconnect, RuntimeError):
         pass
     finally:
-        service.hub.detach(subscriber)
+        hub.detach(client)

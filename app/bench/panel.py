@@ -1,7 +1,7 @@
 """Benchmarks of the browser panel, in Debian's Chromium driven by Playwright against the
-simulated rig at 30 fps: the video frames and plot redraws one page sustains (its own
-counters, `window.helixlabPanel.stats`), and the engine's frame rate with three panels open over
-none.
+served system (`app.bench.served`) on the simulated rig at 30 fps: the video frames and plot
+redraws one page sustains (its own counters, `window.helixlabPanel.stats`), and the engine's
+frame rate with three panels open over none.
 Without Chromium or Playwright the numbers are null and `panel_skipped` says why."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from app.bench.server import frame_rate, serving
+from app.bench.served import frame_rate, serving
 
 if TYPE_CHECKING:
     from playwright.sync_api import Browser, Page, Playwright
@@ -27,14 +27,14 @@ def panel_benchmarks(seconds: float) -> dict[str, Any]:
         return _skipped("playwright is not installed")
     if not CHROMIUM.exists():
         return _skipped(f"no Chromium at {CHROMIUM}")
-    with serving() as (service, port), sync_playwright() as playwright:
-        alone_fps = frame_rate(service, seconds)
+    with serving() as served, sync_playwright() as playwright:
+        alone_fps = frame_rate(served, seconds)
         browser = launch(playwright)
         try:
-            page_rates = _rates(_open(browser, port), seconds)
+            page_rates = _rates(_open(browser, served.port), seconds)
             for _ in range(PANELS - 1):
-                _open(browser, port)
-            crowded_fps = frame_rate(service, seconds)
+                _open(browser, served.port)
+            crowded_fps = frame_rate(served, seconds)
         finally:
             browser.close()
     return {

@@ -16,6 +16,7 @@ from app.cli import (
     calibrate,
     campaign,
     check_rig,
+    estop,
     force,
     report,
     serve,
@@ -44,6 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
         report,
         sweep,
         serve,
+        estop,
     ):
         module.register(commands)
     return parser

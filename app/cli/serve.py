@@ -1,15 +1,19 @@
 """`helixlab serve`: the rig behind the REST/WebSocket API (OpenAPI docs at /docs).
 
 Without --config it serves the simulated rig, paced by the wall clock (the SCPI simulator runs
-in-process on loopback). Runs are recorded under the data root: --data-dir, else
+in the rig's process on loopback). Runs are recorded under the data root: --data-dir, else
 $HELIXLAB_DATA_DIR, else $XDG_DATA_HOME/helixlab (~/.local/share/helixlab). On any address
 but loopback it refuses to start unless the configuration has access tokens. All outputs are
 zero and off at start-up and at shutdown (Ctrl-C, SIGTERM).
 
-The server runs as the child of a small supervisor: when the server dies or hangs (no
-heartbeat from the coil output, an engine that stops stepping), the supervisor kills it,
-switches the generator's output off and writes 0 V on the coils through its own
-connections, and records that in the run. --no-supervisor serves without one (development).
+Three processes: a small supervisor starts the rig's process (the engine and the instruments,
+at a higher scheduling priority where the OS allows it; no TCP port) and the API's (the web);
+they talk over a Unix socket. When the rig dies or hangs (no heartbeat from the coil output,
+an engine that stops stepping), the supervisor kills it, switches the generator's output off
+and writes 0 V on the coils through its own connections, and records that in the run. When
+the API dies, the supervisor starts it again; the experiment goes on. --no-supervisor runs the
+rig and the API in one process (development: nothing makes the outputs safe if it dies, and
+the web shares the loop's interpreter).
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ from typing import Any
 
 from app.cli.output import note
 from app.cli.ranges import count
-from app.config import load_config
+from app.config import RigConfig, load_config
 
 
 def register(commands: Any) -> None:
@@ -48,6 +52,10 @@ def register(commands: Any) -> None:
         help="no supervisor process: nothing makes the outputs safe if the server dies",
     )
     p.set_defaults(handler=run)
+
+
+def say(message: str) -> None:
+    print(f"helixlab: {message}", file=sys.stderr, flush=True)
 
 
 def data_root(argument: Path | None) -> Path:
@@ -91,14 +99,22 @@ def is_loopback(host: str) -> bool:
         return False
 
 
-def server_command(args: argparse.Namespace, root: Path) -> list[str]:
-    """The supervised server: this command, as given, without a supervisor of its own."""
-    command = [sys.executable, "-m", "app.cli", "serve", "--no-supervisor"]
-    command += ["--host", args.host, "--port", str(args.port), "--data-dir", str(root.resolve())]
+def rig_command(args: argparse.Namespace, root: Path) -> list[str]:
+    """The rig's process, for the supervisor to start."""
+    command = [sys.executable, "-m", "app.rig_process", "--data-dir", str(root.resolve())]
     if args.config is not None:
         command += ["--config", str(args.config.resolve())]
     if args.virtual_time:
         command.append("--virtual-time")
+    return command
+
+
+def api_command(args: argparse.Namespace, root: Path) -> list[str]:
+    """The API's process, for the supervisor to start (and start again)."""
+    command = [sys.executable, "-m", "app.api_process", "--data-dir", str(root.resolve())]
+    command += ["--host", args.host, "--port", str(args.port)]
+    if args.config is not None:
+        command += ["--config", str(args.config.resolve())]
     return command
 
 
@@ -109,35 +125,29 @@ def run(args: argparse.Namespace) -> int:
             f"refusing to serve on {args.host} without access tokens: add [[server.tokens]] "
             "to the configuration, or serve on 127.0.0.1"
         )
-    # the server's own dependencies, loaded only to serve
-    from app.api_process.app import create_app
-    from app.api_process.serving import SafeServer
-    from app.rig_process.service import Service
-
     root = usable_data_root(data_root(args.data_dir))
     check_port(args.host, args.port)
     if not args.no_supervisor:
         from app.supervisor.process import supervise
 
-        return supervise(server_command(args, root), config, root)
-    note("starting the rig (the first run on a machine compiles the twin, about 20 s)")
-    from app.supervisor.heartbeat import HeartbeatSender
+        return supervise(rig_command(args, root), api_command(args, root), config, root)
+    return in_one_process(config, root, args.host, args.port, args.virtual_time)
 
-    heartbeat = HeartbeatSender.from_environment()
-    service = Service(config, root, virtual_time=args.virtual_time, heartbeat=heartbeat)
-    # What start-up made (the twin, compiled code, the app) lives as long as the process: kept
-    # out of the collector, a full collection stays short, and with it the heartbeat's gaps.
-    gc.freeze()
-    print(
-        f"helixlab: serving on http://{args.host}:{args.port} (docs at /docs); data in {root}",
-        file=sys.stderr,
-        flush=True,
-    )
-    if service.read_only is not None:
-        print(
-            f"helixlab: READ-ONLY, nothing will be recorded: {service.read_only}",
-            file=sys.stderr,
-            flush=True,
-        )
-    SafeServer(create_app(service), service, host=args.host, port=args.port).run()
+
+def in_one_process(config: RigConfig, root: Path, host: str, port: int, virtual_time: bool) -> int:
+    """The rig and the API in threads of this process, over the rig's socket as ever."""
+    from app.api_process.app import create_app
+    from app.api_process.serving import ApiServer
+    from app.rig_process.host import RigHost
+
+    note("starting the rig (the first run on a machine compiles the twin, about 20 s)")
+    with RigHost(config, root, virtual_time=virtual_time) as rig:
+        # What start-up made (the twin, compiled code) lives as long as the process: kept out
+        # of the collector, a full collection stays short.
+        gc.freeze()
+        say(f"serving on http://{host}:{port} (docs at /docs); data in {root}")
+        if rig.service.read_only is not None:
+            say(f"READ-ONLY, nothing will be recorded: {rig.service.read_only}")
+        app = create_app(config, root, rig.socket_path)
+        ApiServer(app, host=host, port=port, on_stop=rig.make_safe).run()
     return 0

@@ -1,10 +1,11 @@
-"""The heartbeat between the server and its supervisor: fixed 16-byte messages on a pipe.
+"""The heartbeat between the rig process and its supervisor: fixed 16-byte messages on a pipe.
 
-The server's coil-streaming path beats after every successful write; each beat carries how
-many steps the engine has run, so a coil stream that keeps playing while the engine thread is
-stuck is seen too. The server says hello (with its coil update latency) once the rig is up,
-and says it is stopping before an orderly shutdown. Writes never block the server: a beat
-that finds the pipe full is dropped (the supervisor is behind, not the server).
+The rig's coil-streaming path beats after every successful write; each beat carries how many
+steps the engine has run, so a coil stream that keeps playing while the engine thread is stuck
+is seen too. The rig says hello once it is up, with how long a silence it may take
+(`HeartbeatLimit`: what its instruments ride through), and says it is stopping before an
+orderly shutdown. Writes never block the rig: a beat that finds the pipe full is dropped (the
+supervisor is behind, not the rig).
 """
 
 from __future__ import annotations
@@ -15,23 +16,53 @@ import os
 import struct
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from enum import IntEnum
 
 FD_VARIABLE = "HELIXLAB_HEARTBEAT_FD"  # the pipe's write end, in the server's environment
 MESSAGE = struct.Struct("<qq")  # kind, value
 MIN_BEAT_INTERVAL_S = 0.005  # beats closer than this are not sent (virtual time beats fast)
-MIN_HEARTBEAT_TIMEOUT_S = 0.1
+MIN_HEARTBEAT_LIMIT_S = 0.1  # a loaded PC's scheduling hiccups are not hangs
+MAX_HEARTBEAT_LIMIT_S = 0.5  # with making safe (under 200 ms), outputs safe within 1 s
 
 
 class Kind(IntEnum):
     BEAT = 1  # value: the engine's step count
-    HELLO = 2  # value: the coil output's update latency (µs)
+    HELLO = 2  # value: the heartbeat limit (µs)
     STOPPING = 3  # an orderly shutdown has begun
 
 
-def heartbeat_timeout_s(update_latency_s: float) -> float:
-    """How old the last beat may be: five coil updates, and never under 100 ms."""
-    return max(5.0 * update_latency_s, MIN_HEARTBEAT_TIMEOUT_S)
+@dataclass(frozen=True)
+class HeartbeatLimit:
+    """How long the rig may be silent before it is taken for hung: as long as its instruments
+    ride through a gap on their own — the coil output plays the samples it holds ahead, the
+    camera keeps frames for a late reader — so that a gap they absorb is never a trip. Beyond
+    both, the field no longer follows the loop and frames are lost: the rig is not in control.
+    Never under `MIN_HEARTBEAT_LIMIT_S`, nor over `MAX_HEARTBEAT_LIMIT_S`."""
+
+    limit_s: float
+    coil_buffer_s: float  # what the coil output holds ahead of the card's output
+    camera_buffer_s: float  # the camera's buffered frames, in time
+
+    @classmethod
+    def of(cls, coil_buffer_s: float, camera_buffer_frames: int, fps: float) -> HeartbeatLimit:
+        camera_s = camera_buffer_frames / fps
+        absorbed_s = max(coil_buffer_s, camera_s)
+        limit_s = min(max(absorbed_s, MIN_HEARTBEAT_LIMIT_S), MAX_HEARTBEAT_LIMIT_S)
+        return cls(limit_s, coil_buffer_s, camera_s)
+
+    @property
+    def reason(self) -> str:
+        rides = (
+            f"the coil output holds {self.coil_buffer_s * 1e3:.0f} ms ahead, the camera's "
+            f"buffers {self.camera_buffer_s * 1e3:.0f} ms"
+        )
+        absorbed_s = max(self.coil_buffer_s, self.camera_buffer_s)
+        if absorbed_s < MIN_HEARTBEAT_LIMIT_S:
+            return f"{rides}; never under {MIN_HEARTBEAT_LIMIT_S * 1e3:.0f} ms"
+        if absorbed_s > MAX_HEARTBEAT_LIMIT_S:
+            return f"{rides}; never over {MAX_HEARTBEAT_LIMIT_S * 1e3:.0f} ms (safe within 1 s)"
+        return f"{rides}: the longer"
 
 
 class HeartbeatSender:
@@ -51,8 +82,8 @@ class HeartbeatSender:
         fd = os.environ.get(FD_VARIABLE)
         return None if not fd else cls(int(fd))
 
-    def hello(self, update_latency_s: float) -> None:
-        self._send(Kind.HELLO, round(update_latency_s * 1e6))
+    def hello(self, limit_s: float) -> None:
+        self._send(Kind.HELLO, round(limit_s * 1e6))
 
     def beat(self) -> None:
         now_s = self._clock()
@@ -77,9 +108,10 @@ class HeartbeatMonitor:
     """The supervisor's judgement of the beats it reads, on its own monotonic clock.
 
     Nothing is armed before the hello (the rig is being assembled; outputs are zero). After
-    it: a beat older than the heartbeat timeout, or an engine step count that has not moved
-    for `engine_timeout_s` (armed from the first step, so the first step may compile), is a
-    hang. After STOPPING, only the exit is awaited, for `stop_timeout_s`.
+    it: a beat older than the heartbeat limit the hello gave, or an engine step count that has
+    not moved for `engine_timeout_s` (armed from the first step, so the first step may
+    compile), is a hang. After STOPPING, only the exit is awaited, for `stop_timeout_s`. The
+    longest gap between beats while armed is kept for the verdict.
     """
 
     def __init__(self, engine_timeout_s: float, stop_timeout_s: float) -> None:
@@ -90,6 +122,7 @@ class HeartbeatMonitor:
         self.steps = 0
         self.steps_moved_s = -math.inf
         self.stopping_since_s: float | None = None
+        self.longest_gap_s = 0.0
 
     @property
     def armed(self) -> bool:
@@ -98,9 +131,12 @@ class HeartbeatMonitor:
     def receive(self, data: bytes, now_s: float) -> None:
         for kind, value in MESSAGE.iter_unpack(data[: len(data) // MESSAGE.size * MESSAGE.size]):
             if kind == Kind.HELLO:
-                self.timeout_s = heartbeat_timeout_s(value * 1e-6)
+                limit_s = value * 1e-6
+                self.timeout_s = min(max(limit_s, MIN_HEARTBEAT_LIMIT_S), MAX_HEARTBEAT_LIMIT_S)
                 self.last_beat_s = now_s
             elif kind == Kind.BEAT:
+                if self.armed and self.stopping_since_s is None:
+                    self.longest_gap_s = max(self.longest_gap_s, now_s - self.last_beat_s)
                 self.last_beat_s = now_s
                 if value != self.steps:
                     self.steps, self.steps_moved_s = value, now_s
@@ -112,10 +148,10 @@ class HeartbeatMonitor:
             self.stopping_since_s = now_s
 
     def judge(self, now_s: float) -> str | None:
-        """Why the server must be killed now, or None."""
+        """Why the rig must be killed now, or None."""
         if self.stopping_since_s is not None:
             if now_s - self.stopping_since_s > self.stop_timeout_s:
-                return f"the server did not stop within {self.stop_timeout_s:g} s"
+                return f"the rig did not stop within {self.stop_timeout_s:g} s"
             return None
         if self.timeout_s is None:
             return None

@@ -1,10 +1,12 @@
-"""The supervisor's process: start the server as a child, read its heartbeat, and when it
-dies or hangs, kill it and make the outputs safe through connections of its own.
+"""The supervisor's process: start the rig's process and the API's as children, read the rig's
+heartbeat, start the API again whenever it dies, and when the rig dies or hangs, kill it and
+make the outputs safe through connections of its own.
 
-A stop signal (SIGTERM, SIGINT, SIGHUP) is passed on to the server, which switches its
+A stop signal (SIGTERM, SIGINT, SIGHUP) is passed on to both children; the rig switches its
 outputs off and exits; if it has not exited within `STOP_TIMEOUT_S`, it is killed like a hung
-one. The server runs in a session of its own (a terminal's Ctrl-C reaches the supervisor
-once, not both), and on Linux it is sent SIGTERM if the supervisor itself dies.
+one. Each child runs in a session of its own (a terminal's Ctrl-C reaches the supervisor once,
+not them), and on Linux it is sent SIGTERM if the supervisor itself dies. The verdict — how
+the rig ended, and the longest gap between its heartbeats against the limit — is logged.
 """
 
 from __future__ import annotations
@@ -25,9 +27,13 @@ from app.config import RigConfig
 from app.records.catalog import Catalog
 from app.records.recovery import recover_runs
 from app.supervisor.heartbeat import FD_VARIABLE, MESSAGE, HeartbeatMonitor
+from app.supervisor.priority import raise_priority
 from app.supervisor.safe_outputs import make_outputs_safe, preload
 
 STOP_TIMEOUT_S = 4.5  # then killed: with making safe, a stop signal ends both within 5 s
+API_STOP_TIMEOUT_S = 3.0  # its clients get 2 s
+API_RESTART_S = (0.2, 0.5, 1.0, 2.0, 5.0)  # after quick deaths in a row, each wait longer
+API_STEADY_S = 10.0  # an API that ran this long is started again at once when it dies
 POLL_S = 0.01
 READ_BYTES = 4096 * MESSAGE.size  # whole messages only (each write is one, atomic)
 STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
@@ -38,55 +44,116 @@ def say(message: str) -> None:
     print(f"helixlab supervisor: {message}", file=sys.stderr, flush=True)
 
 
-def supervise(server_command: Sequence[str], config: RigConfig, data_root: Path) -> int:
-    """Run the server until it ends; its exit code, or 1 when it had to be made safe. Stop
-    signals are only noted (and passed on) until the end: a second Ctrl-C cannot interrupt
-    the making safe."""
+def _start(name: str, command: Sequence[str], **options: object) -> subprocess.Popen[bytes]:
+    child: subprocess.Popen[bytes] = subprocess.Popen(
+        list(command),
+        start_new_session=True,
+        preexec_fn=_die_with_parent if sys.platform == "linux" else None,
+        **options,  # type: ignore[call-overload]
+    )
+    say(f"{name} process pid {child.pid}")
+    return child
+
+
+class ApiChild:
+    """The API's process, started again whenever it dies (the rig and the experiment go on)."""
+
+    def __init__(self, command: Sequence[str]) -> None:
+        self.command = list(command)
+        self.process = _start("API", self.command)
+        self.started_s = time.monotonic()
+        self.quick_deaths = 0
+        self.restart_at_s: float | None = None
+
+    def keep_running(self, now_s: float) -> None:
+        if self.restart_at_s is None:
+            code = self.process.poll()
+            if code is None:
+                return
+            quick = now_s - self.started_s < API_STEADY_S
+            self.quick_deaths = self.quick_deaths + 1 if quick else 0
+            wait_s = API_RESTART_S[min(self.quick_deaths, len(API_RESTART_S)) - 1] if quick else 0.0
+            say(f"{_ending(code, 'the API process')}; starting it again in {wait_s:g} s")
+            self.restart_at_s = now_s + wait_s
+        if now_s >= self.restart_at_s:
+            self.process = _start("API", self.command)
+            self.started_s, self.restart_at_s = now_s, None
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(timeout=API_STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+
+
+def supervise(
+    rig_command: Sequence[str], api_command: Sequence[str], config: RigConfig, data_root: Path
+) -> int:
+    """Run the rig (and the API beside it) until the rig ends; 0 when it stopped in order, 1
+    when it had to be made safe. Stop signals are only noted (and passed on) until the end: a
+    second Ctrl-C cannot interrupt the making safe."""
     preload(config)
+    if "--virtual-time" not in rig_command:
+        s = config.supervisor
+        say(raise_priority(s.rig_nice, s.rig_realtime_priority))
     received: list[int] = []
 
     def on_signal(number: int, frame: FrameType | None) -> None:
         received.append(number)
 
     previous = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS}
+    monitor = HeartbeatMonitor(config.supervisor.engine_timeout_s, STOP_TIMEOUT_S)
+    read_end, write_end = os.pipe()
     try:
-        monitor = HeartbeatMonitor(config.supervisor.engine_timeout_s, STOP_TIMEOUT_S)
-        child, cause = _run(server_command, monitor, received)
-        code = child.returncode
-        if cause is None and _orderly(code, monitor, received):
-            return 0  # the server switched its outputs off before it exited
-        if cause is None and not monitor.armed:
-            return code  # it ended before the rig was up: outputs as assembled, zero and off
-        return _make_safe(config, data_root, cause or _ending(code))
+        rig = _start(
+            "rig",
+            rig_command,
+            pass_fds=(write_end,),
+            env={**os.environ, FD_VARIABLE: str(write_end)},
+        )
+        os.close(write_end)
+        say("outputs are made safe if the rig's process dies or hangs")
+        api = ApiChild(api_command)
+        try:
+            cause = _watch(rig, api, read_end, monitor, received)
+            code = rig.returncode
+            if cause is None and _orderly(code, monitor, received):
+                _verdict("the rig stopped in order", monitor)
+                return 0  # the rig switched its outputs off before it exited
+            if cause is None and not monitor.armed:
+                _verdict(f"the rig ended before it was up ({_ending(code)})", monitor)
+                return code  # outputs as assembled, zero and off
+            cause = cause or _ending(code)
+            made_safe = _make_safe(config, data_root, cause)  # first: it is what matters now
+            _verdict(cause, monitor)
+            return made_safe
+        finally:
+            api.stop()
     finally:
+        os.close(read_end)
         for number, handler in previous.items():
             signal.signal(number, handler)
 
 
-def _run(
-    server_command: Sequence[str], monitor: HeartbeatMonitor, received: list[int]
-) -> tuple[subprocess.Popen[bytes], str | None]:
-    """The server started and watched until it ended (or was killed, and why)."""
-    read_end, write_end = os.pipe()
-    try:
-        child = subprocess.Popen(
-            list(server_command),
-            pass_fds=(write_end,),
-            env={**os.environ, FD_VARIABLE: str(write_end)},
-            start_new_session=True,
-            preexec_fn=_die_with_parent if sys.platform == "linux" else None,
-        )
-        os.close(write_end)
-        say(f"server pid {child.pid}; outputs are made safe if it dies or hangs")
-        return child, _watch(child, read_end, monitor, received)
-    finally:
-        os.close(read_end)
+def _verdict(verdict: str, monitor: HeartbeatMonitor) -> None:
+    limit = "none" if monitor.timeout_s is None else f"{monitor.timeout_s * 1e3:.0f} ms"
+    say(
+        f"verdict: {verdict}; the longest heartbeat gap {monitor.longest_gap_s * 1e3:.0f} ms "
+        f"(limit {limit})"
+    )
 
 
 def _watch(
-    child: subprocess.Popen[bytes], beats: int, monitor: HeartbeatMonitor, received: list[int]
+    rig: subprocess.Popen[bytes],
+    api: ApiChild,
+    beats: int,
+    monitor: HeartbeatMonitor,
+    received: list[int],
 ) -> str | None:
-    """Until the child exits (None) or must be killed (why; it is killed and reaped)."""
+    """Until the rig exits (None) or must be killed (why; it is killed and reaped)."""
     forwarded = False
     watching = [beats]
     while True:
@@ -96,31 +163,34 @@ def _watch(
             if data:
                 monitor.receive(data, time.monotonic())
             else:
-                watching = []  # the write end closed: the child is exiting or dead
+                watching = []  # the write end closed: the rig is exiting or dead
         if received and not forwarded:
-            child.send_signal(received[0])
+            rig.send_signal(received[0])
+            api.process.send_signal(signal.SIGTERM)
             monitor.begin_stop(time.monotonic())
             forwarded = True
-        if child.poll() is not None:
+        if rig.poll() is not None:
             return None
         cause = monitor.judge(time.monotonic())
         if cause is not None:
-            child.kill()  # works on a stopped process too
-            child.wait()
+            rig.kill()  # works on a stopped process too
+            rig.wait()
             return f"{cause}: killed by the supervisor"
+        if not forwarded:
+            api.keep_running(time.monotonic())
 
 
 def _orderly(code: int, monitor: HeartbeatMonitor, received: list[int]) -> bool:
-    """Exited by itself, or stopped in order by the signal passed on (uvicorn re-raises it
-    once it has shut down, so the exit status is that signal's)."""
+    """Exited by itself, or stopped in order by the signal passed on (its exit status 0, or
+    that signal's when a stopping process re-raises it)."""
     stopped = monitor.stopping_since_s is not None
     return code == 0 or (stopped and bool(received) and code == -received[0])
 
 
-def _ending(code: int) -> str:
+def _ending(code: int, who: str = "the rig's process") -> str:
     if code < 0:
-        return f"the server was killed by {signal.Signals(-code).name}"
-    return f"the server exited with code {code}"
+        return f"{who} was killed by {signal.Signals(-code).name}"
+    return f"{who} exited with code {code}"
 
 
 def _make_safe(config: RigConfig, data_root: Path, cause: str) -> int:

@@ -91,8 +91,11 @@ def stalled_client(port: int) -> socket.socket:
     return client
 
 
-def test_sigterm_in_acoustic_with_a_stalled_client_switches_off_first_and_exits(tmp_path, port):
-    server = start_server(tmp_path, port)
+@pytest.mark.parametrize("supervised", [True, False], ids=["supervised", "one-process"])
+def test_sigterm_in_acoustic_with_a_stalled_client_switches_off_first_and_exits(
+    tmp_path, port, supervised
+):
+    server = start_server(tmp_path, port, supervised=supervised)
     with httpx.Client(base_url=f"http://127.0.0.1:{port}/api/v1", timeout=10) as api:
         run_id = recording_run(api)
         wait_for(lambda: api.get("/state").json()["mode"] == "START")

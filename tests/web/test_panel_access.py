@@ -1,13 +1,16 @@
-"""The panel around the server: it survives the server's death, asks for a token once where
-tokens are configured, says when the server is read-only (a full disk), and serves the API's
-docs with no outside request."""
+"""The panel around the server: it survives the server's death, and the API's process dying
+under it in the middle of a run; asks for a token once where tokens are configured, says when
+the server is read-only (a full disk), and serves the API's docs with no outside request."""
 
+import os
 import re
 import signal
 
+import httpx
 from playwright.sync_api import expect
 
-from tests.servers import free_port, start_server, stop_server
+from tests.polling import wait_for
+from tests.servers import api_pid, free_port, kill_9, start_server, stop_server
 from tests.web.conftest import shoot
 
 OBSERVER = "observer-token-0123456789"
@@ -37,8 +40,7 @@ def test_the_panel_goes_stale_when_the_server_dies_and_recovers_by_itself(panels
         connection = page.get_by_test_id("connection")
         expect(connection).to_have_text("live", timeout=30_000)
 
-        server.send_signal(signal.SIGKILL)
-        server.wait(timeout=30)
+        kill_9(server)
         expect(connection).not_to_have_text("live", timeout=5000)
         expect(page.get_by_test_id("strip")).to_have_class(re.compile("stale"))
         shoot(page, "11-server-gone")
@@ -51,6 +53,39 @@ def test_the_panel_goes_stale_when_the_server_dies_and_recovers_by_itself(panels
     finally:
         panels.close()
         stop_server(server)
+
+
+def test_the_panel_outlives_its_api_process_and_shows_the_same_run(panels, tmp_path):
+    """kill -9 of the API's process while a run records: the open panel says it lost the
+    server, reconnects by itself once the supervisor has started the API again, and shows
+    the run it showed, still recording."""
+    port = free_port()
+    server = start_server(tmp_path / "data", port, virtual_time=False)
+    try:
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}/api/v1", timeout=15) as api:
+            lock = {"X-Helixlab-Lock": api.post("/lock", json={}).json()["key"]}
+            api.post("/record", headers=lock).raise_for_status()
+            api.post("/start", headers=lock).raise_for_status()
+            run_id = wait_for(lambda: api.get("/state").json()["active_run"])
+        page = panels.open(f"http://127.0.0.1:{port}")
+        page.guard.allowed += [  # the browser reports the refused connections while it is down
+            re.compile(r"ERR_CONNECTION_(REFUSED|RESET)"),
+            re.compile(r"WebSocket connection to .* failed"),
+        ]
+        connection, run = page.get_by_test_id("connection"), page.get_by_test_id("run")
+        expect(run).to_contain_text(run_id)
+        killed = api_pid(server)
+        os.kill(killed, signal.SIGKILL)
+        expect(connection).not_to_have_text("live", timeout=5000)
+        wait_for(lambda: api_pid(server) != killed, timeout_s=10)
+        expect(connection).to_have_text("live", timeout=30_000)
+        expect(run).to_contain_text(run_id)
+        expect(page.get_by_test_id("mode")).to_have_text("START")
+        shoot(page, "12-api-restarted")
+    finally:
+        panels.close()
+        stop_server(server)
+    assert "the API process was killed by SIGKILL; starting it again" in server.log_path.read_text()
 
 
 def test_with_tokens_the_panel_asks_once_and_an_observer_only_watches(panels, tmp_path):

@@ -1,9 +1,12 @@
-"""The API end to end: the app around a running service on the simulated rig in virtual time."""
+"""The API end to end: the app in front of the rig's process run in threads beside it (the same
+socket and protocol as between processes), on the simulated rig in virtual time."""
 
 import json
 import re
 import struct
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import cv2
@@ -14,7 +17,7 @@ from fastapi.testclient import TestClient
 from app.api_process.app import create_app
 from app.config import RigConfig
 from app.loop.modes import TRANSITIONS, Mode
-from app.rig_process.service import Service
+from app.rig_process.host import RigHost
 from tests.polling import wait_for
 
 OBSERVER = "observer-token-0123456789"
@@ -25,9 +28,15 @@ TOKENS = [{"token": OBSERVER, "role": "observer"}, {"token": OPERATOR, "role": "
 ACTIVE = ("queued", "running", "paused")  # a campaign not finished
 
 
-def client_for(tmp_path, **config) -> TestClient:
-    service = Service(RigConfig.model_validate(config), tmp_path, virtual_time=True)
-    return TestClient(create_app(service))
+@contextmanager
+def client_for(tmp_path, **config) -> Iterator[TestClient]:
+    """A client of the API, with the rig's host behind it in this process."""
+    rig_config = RigConfig.model_validate(config)
+    with (
+        RigHost(rig_config, tmp_path, virtual_time=True) as rig,
+        TestClient(create_app(rig_config, tmp_path, rig.socket_path)) as client,
+    ):
+        yield client
 
 
 @pytest.fixture
@@ -264,7 +273,8 @@ def test_websocket_telemetry_and_video(client):
     with client.websocket_connect("/api/v1/ws/telemetry?every=2") as ws:
         frames = [m for m in (ws.receive_json() for _ in range(10)) if m["type"] == "telemetry"]
     assert frames
-    assert all(m["frame"] % 2 == 0 for m in frames)
+    numbers = [m["frame"] for m in frames]
+    assert numbers == sorted(set(numbers))  # the latest each time, never twice, never back
     assert {"mode", "estimate", "field", "coil_current_amplitude_a"} <= set(frames[0])
     with client.websocket_connect("/api/v1/ws/video?overlay_on=true") as ws:
         data = ws.receive_bytes()
@@ -272,6 +282,26 @@ def test_websocket_telemetry_and_video(client):
     assert frames[-1]["frame"] <= frame <= client.get("/api/v1/state").json()["frame"]
     picture = cv2.imdecode(np.frombuffer(data[8:], np.uint8), cv2.IMREAD_COLOR)
     assert picture.shape == (740, 576, 3)
+
+
+def test_each_frame_shown_is_encoded_once_for_every_client(client):
+    """Three video clients read the same frames: the same JPEG bytes, made once a frame."""
+    with (
+        client.websocket_connect("/api/v1/ws/video") as first,
+        client.websocket_connect("/api/v1/ws/video") as second,
+        client.websocket_connect("/api/v1/ws/video") as third,
+    ):
+        received = [{}, {}, {}]
+        while not set(received[0]) & set(received[1]) & set(received[2]):
+            for ws, seen in zip((first, second, third), received, strict=True):
+                data = ws.receive_bytes()
+                seen[struct.unpack(">Q", data[:8])[0]] = data
+        common = set(received[0]) & set(received[1]) & set(received[2])
+        frame = min(common)
+        assert received[0][frame] == received[1][frame] == received[2][frame]
+        video = client.get("/api/v1/state").json()["video"]
+    assert video["clients"] == 3
+    assert video["jpegs_encoded"] == video["frames_shown"] > 0  # none plain twice
 
 
 def test_websockets_need_a_token_when_tokens_are_configured(tmp_path):
@@ -346,10 +376,11 @@ def test_e_stop_latches_a_fault_naming_who_pressed_it_until_a_reset(client):
     headers = locked(client)
     assert client.post("/api/v1/start", headers=headers).json() == {"mode": "START"}
     client.cookies.clear()  # no lock needed
-    assert client.post("/api/v1/estop").json() == {"mode": "FAULT"}
+    stopped = {"mode": "FAULT", "outputs_off_from_outside": False}  # the engine acknowledged
+    assert client.post("/api/v1/estop").json() == stopped
     state = client.get("/api/v1/state").json()
     assert state["fault"] == "emergency stop by local"
-    assert client.post("/api/v1/estop").json() == {"mode": "FAULT"}  # again: still latched
+    assert client.post("/api/v1/estop").json() == stopped  # again: still latched
     assert client.get("/api/v1/state").json()["fault"] == "emergency stop by local"
     assert client.post("/api/v1/stop", headers=headers).json() == {"mode": "FAULT"}
     assert client.post("/api/v1/reset", headers=headers).json() == {"mode": "IDLE"}

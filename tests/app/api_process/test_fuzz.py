@@ -1,6 +1,7 @@
 """Schema fuzzing (schemathesis, a fuzzer no one here wrote) of the OpenAPI spec against a live
-`helixlab serve` on the simulated rig, with the operator lock held: no request may answer 5xx,
-and afterwards the server still answers and RESET still leaves FAULT. Bounded in examples."""
+`helixlab serve` on the simulated rig, as a user starts it (supervised), with the operator lock
+held: no request may answer 5xx, and afterwards the server still answers, RESET still leaves
+FAULT, and the supervisor never stepped in. Bounded in examples."""
 
 import httpx
 import pytest
@@ -13,11 +14,16 @@ EXAMPLES_PER_OPERATION = 25
 
 
 @pytest.fixture(scope="module")
-def live(tmp_path_factory):
+def served(tmp_path_factory):
     port = free_port()
     server = start_server(tmp_path_factory.mktemp("fuzz-data"), port)
-    yield f"http://127.0.0.1:{port}"
+    yield server, f"http://127.0.0.1:{port}"
     stop_server(server)
+
+
+@pytest.fixture
+def live(served):
+    return served[1]
 
 
 def lock_key(base: str) -> str:
@@ -53,12 +59,13 @@ def test_no_request_makes_the_server_fail(live):
         fuzz()
 
 
-def test_after_the_fuzzing_the_server_answers_and_reset_leaves_fault(live):
+def test_after_the_fuzzing_the_server_answers_and_reset_leaves_fault(served, live):
     with httpx.Client(base_url=f"{live}/api/v1", timeout=15) as api:
         headers = {"X-Helixlab-Lock": lock_key(live)}
         for record in api.get("/campaigns").json():
             if record["status"] == "running":
                 api.post(f"/campaigns/{record['id']}/abort", headers=headers)
-        assert api.post("/estop").json() == {"mode": "FAULT"}
+        assert api.post("/estop").json()["mode"] == "FAULT"
         assert api.post("/reset", headers=headers).json() == {"mode": "IDLE"}
         assert api.get("/state").json()["mode"] == "IDLE"
+    assert "killed by the supervisor" not in served[0].log_path.read_text()

@@ -8,7 +8,8 @@ import time
 import pytest
 from starlette.websockets import WebSocketDisconnect
 
-from app.bench.server import rss_growth_after_campaigns, serving
+from app.bench.served import serving
+from app.bench.server import rss_growth_after_campaigns
 from app.campaigns.links import ThreadedEngine
 from app.config import RigConfig, load_config
 from app.loop.engine import Engine
@@ -164,11 +165,13 @@ def test_the_lock_records_who_took_it_whatever_name_they_gave(client):
 
 
 def test_memory_stays_flat_after_campaigns():
-    """Measured as a rate over a short idle spell: the leak this guards against (every frame
-    kept for a campaign long gone) grew 44 GB/h; flat is a few MB/h of noise at most."""
-    with serving() as (_, port):
-        growth_mb_per_h = rss_growth_after_campaigns(port, campaigns=2, idle_s=3.0)
-    assert growth_mb_per_h < 2_000
+    """Measured as a rate over a short idle spell, in the rig's process and the API's of the
+    served system: the leak this guards against (every frame kept for a campaign long gone)
+    grew 44 GB/h; flat is a few MB/h of noise at most."""
+    with serving() as served:
+        growth_mb_per_h = rss_growth_after_campaigns(served, campaigns=2, idle_s=3.0)
+    assert growth_mb_per_h["rig"] < 2_000
+    assert growth_mb_per_h["api"] < 2_000
 
 
 @pytest.mark.parametrize("every", ["abc", "0", "1000000000", "-1"])

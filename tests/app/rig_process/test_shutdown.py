@@ -9,12 +9,12 @@ from app.loop.commands import AcousticOn, Initialize
 from app.loop.control import FixedTarget
 from app.loop.modes import Mode
 from app.loop.telemetry import Event
-from app.rig_process.service import Service
+from app.rig_process.service import RigService
 from tests.polling import wait_for
 
 
 def test_a_wedged_engine_cannot_keep_the_outputs_on(tmp_path):
-    service = Service(RigConfig(), tmp_path, virtual_time=True)
+    service = RigService(RigConfig(), tmp_path, virtual_time=True)
     release = threading.Event()
     events: list[Event] = []
     service.engine.subscribe(lambda m: events.append(m) if isinstance(m, Event) else None)

@@ -17,7 +17,7 @@ import pytest
 from app.records.catalog import Catalog
 from simulators.output_boxes import OutputBoxes
 from tests.polling import wait_for
-from tests.servers import free_port, server_pid, start_server, stop_server
+from tests.servers import free_port, rig_pid, start_server, stop_server
 
 SAFE_WITHIN_S = 1.0
 
@@ -95,7 +95,7 @@ def test_a_dead_or_hung_server_leaves_every_output_safe_within_1_s(
         assert instruments.generator.output.output_on
         assert instruments.amplifiers_enabled
         killed_at = time.monotonic()
-        os.kill(server_pid(supervisor), how)
+        os.kill(rig_pid(supervisor), how)
         assert time_to_safe(instruments, killed_at) < SAFE_WITHIN_S
         assert supervisor.wait(timeout=10) == 1
     finally:
@@ -141,7 +141,7 @@ def test_with_the_supervisor_frozen_too_the_watchdog_timer_drops_the_enable_line
         assert instruments.amplifiers_enabled
         supervisor.send_signal(signal.SIGSTOP)  # nothing left to make anything safe: the PC hangs
         killed_at = time.monotonic()
-        os.kill(server_pid(supervisor), signal.SIGKILL)
+        os.kill(rig_pid(supervisor), signal.SIGKILL)
         wait_for(lambda: not instruments.amplifiers_enabled, timeout_s=10, interval_s=0.002)
         assert time.monotonic() - killed_at < SAFE_WITHIN_S  # its timeout: 0.5 s
         # the amplifiers are disabled by the card alone; the generator only software can reach

@@ -1,0 +1,151 @@
+"""The campaign queue: queued campaigns run one after another in a worker thread of the rig's
+process, so a campaign goes on whatever becomes of the API process. The queue is the catalog's:
+it survives restarts, paused — after a restart nothing starts without an operator."""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from typing import Any
+
+from app.campaigns.links import ThreadedEngine
+from app.campaigns.runner import CampaignControl, CampaignRunner, campaign_status
+from app.campaigns.spec import Campaign
+from app.loop.engine import Engine
+from app.records.catalog import Catalog, new_campaign_id
+from app.records.recording import Recorder
+
+log = logging.getLogger(__name__)
+
+
+class CampaignQueue:
+    """Runs queued campaigns one after another in a worker thread; the queue is the catalog's,
+    so it survives restarts — paused: after a restart nothing starts without an operator."""
+
+    MAX_WAITING = 20  # queued or paused
+
+    def __init__(self, catalog: Catalog, engine: Engine, recorder: Recorder) -> None:
+        self.catalog = catalog
+        for record in catalog.campaigns("queued"):
+            catalog.update_campaign(record["id"], status="paused")
+        self.engine = engine
+        self.recorder = recorder
+        self.active_id: str | None = None
+        self.active_action: str | None = None  # the running campaign's step, in words
+        self.active_since_s: float | None = None  # Unix time it started
+        self._control = CampaignControl()
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._work, name="campaigns", daemon=True)
+        self._thread.start()
+
+    def submit(self, name: str, spec: dict[str, Any], steps: int) -> str:
+        """Queue a campaign the API has validated and expanded (`spec` is its JSON, `steps` its
+        count; it is validated again when it starts); its id. OverflowError when MAX_WAITING
+        campaigns already wait."""
+        waiting = len(self._waiting())
+        if waiting >= self.MAX_WAITING:
+            raise OverflowError(
+                f"the campaign queue is full ({waiting} waiting); clear it or wait for them"
+            )
+        campaign_id = new_campaign_id()
+        self.catalog.add_campaign(campaign_id, name, spec, steps)
+        self._wake.set()
+        return campaign_id
+
+    def pause(self, campaign_id: str) -> None:
+        """The running campaign holds at its next step boundary; a queued one waits."""
+        record = self._existing(campaign_id)
+        if campaign_id == self.active_id:
+            self._control.paused.set()
+            self.catalog.update_campaign(campaign_id, status="paused")
+        elif record["status"] == "queued":
+            self.catalog.update_campaign(campaign_id, status="paused")
+
+    def resume(self, campaign_id: str) -> None:
+        record = self._existing(campaign_id)
+        if campaign_id == self.active_id:
+            self._control.paused.clear()
+            self.catalog.update_campaign(campaign_id, status="running")
+        elif record["status"] == "paused":
+            self.catalog.update_campaign(campaign_id, status="queued")
+            self._wake.set()
+
+    def abort(self, campaign_id: str) -> None:
+        record = self._existing(campaign_id)
+        if campaign_id == self.active_id:
+            self._control.aborted.set()
+        elif record["status"] in ("queued", "paused"):
+            self.catalog.update_campaign(campaign_id, status="aborted")
+
+    def clear(self) -> int:
+        """Abort every waiting campaign (not the running one, even paused); how many."""
+        waiting = self._waiting()
+        for record in waiting:
+            self.catalog.update_campaign(record["id"], status="aborted")
+        return len(waiting)
+
+    def _waiting(self) -> list[dict[str, Any]]:
+        """The campaigns queued or paused that are not the running one."""
+        records = self.catalog.campaigns("queued") + self.catalog.campaigns("paused")
+        return [r for r in records if r["id"] != self.active_id]
+
+    def abort_active(self) -> None:
+        if self.active_id is not None:
+            self._control.aborted.set()
+
+    def _existing(self, campaign_id: str) -> dict[str, Any]:
+        record = self.catalog.campaign(campaign_id)
+        if record is None:
+            raise KeyError(campaign_id)
+        return record
+
+    def stop(self, timeout_s: float = 30.0) -> None:
+        self._stop.set()
+        self._control.aborted.set()
+        self._wake.set()
+        self._thread.join(timeout=timeout_s)
+
+    def _work(self) -> None:
+        while not self._stop.is_set():
+            queued = self.catalog.campaigns("queued")
+            if not queued:
+                self._wake.wait(timeout=1.0)
+                self._wake.clear()
+                continue
+            self._run(queued[0])
+
+    def _run(self, record: dict[str, Any]) -> None:
+        campaign_id = record["id"]
+        try:
+            campaign = Campaign.model_validate(record["spec"])
+        except ValueError as error:  # not what the API validated: refused, the queue goes on
+            log.error("campaign %s is not a campaign: %s", campaign_id, error)
+            self.catalog.update_campaign(campaign_id, status="failed")
+            return
+        self._control = CampaignControl()
+        self.active_id = campaign_id
+        self.active_since_s = time.time()
+        self.recorder.campaign_id = campaign_id
+        self.catalog.update_campaign(campaign_id, status="running", step=0)
+        link = ThreadedEngine(self.engine)
+
+        def progress(index: int, total: int, action: str) -> None:
+            self.active_action = action
+            self.catalog.update_campaign(campaign_id, step=index)
+
+        status = "failed"
+        results: list[dict[str, Any]] = []
+        try:
+            outcomes = CampaignRunner(link, progress, self._control).run(campaign)
+            results = [r.__dict__ for r in outcomes]
+            status = campaign_status(outcomes, self._control.aborted.is_set())
+        except Exception:
+            log.exception("campaign %s failed", campaign_id)
+        finally:
+            link.close()
+            self.recorder.campaign_id = None
+            self.active_id = self.active_action = self.active_since_s = None
+            steps = record["steps"]
+            self.catalog.update_campaign(campaign_id, status=status, step=steps, results=results)
