@@ -12,11 +12,15 @@
 - the camera's rates (`app.bench.rates`): the thesis rig's loop at 30, 75 and 143 fps on the
   wall clock, recording: latency, frames lost, the recording's MB/s.
 - the coils through nidaqmx over gRPC (`app.bench.daqmx`): a write's round trip, loop latency.
-- the server (`app.bench.server`): frame rate with 20 WebSocket clients, `GET /state` latency.
+- the served system (`app.bench.server`): frame rate with 20 WebSocket clients, `GET /state`
+  latency.
 - the browser panel (`app.bench.panel`): frames and redraws a page sustains, the engine's rate
   with three panels open.
-- the supervisor (`app.bench.supervisor`): kill -9 of the server, and SIGTERM, to both outputs
-  safe.
+- the supervisor (`app.bench.supervisor`): kill -9 of the rig's process, SIGTERM, and
+  `POST /estop`, to every output safe.
+- the served system across its processes (`app.bench.processes`): frames lost at 143 fps with
+  clients, the engine's rate with panels, the heartbeat's longest gap in an operator's flow,
+  the API's restart.
 - reports (`app.bench.report`): `helixlab report` of a 10-minute run.
 - sweeps (`app.bench.sweep`): points per minute on Dask, 1 worker and 2.
 """
@@ -34,6 +38,7 @@ import numpy as np
 from app.bench import daqmx as bench_daqmx
 from app.bench import loop as bench_loop
 from app.bench import panel as bench_panel
+from app.bench import processes as bench_processes
 from app.bench import rates as bench_rates
 from app.bench import report as bench_report
 from app.bench import server as bench_server
@@ -158,6 +163,7 @@ def run_all(quick: bool = False) -> dict[str, Any]:
     results.update(bench_server.server_benchmarks(1.0 if quick else 10.0))
     results.update(bench_panel.panel_benchmarks(1.0 if quick else 10.0))
     results.update(bench_supervisor.supervisor_benchmarks(1 if quick else 5))
+    results.update(bench_processes.process_benchmarks(2.0 if quick else 60.0))
     results.update(bench_report.report_benchmarks(1.0 if quick else 10.0))
     results.update(bench_sweep.sweep_benchmarks(1.0 if quick else 10.0))
     return results

@@ -125,6 +125,16 @@ def test_bench_prints_the_measured_keys():
         assert isinstance(out[f"frames_dropped_{rate}"], int)
     # Both implementations computed the same force, so the ratio compares like with like.
     assert out["force_relative_difference_vs_osaft"] < 1e-6
+    for key in (  # the served system: its processes, with clients connected
+        "served_frames_lost_pct_143fps_3_ws_panels",
+        "served_frames_lost_pct_143fps_chromium_panel",
+        "served_engine_fps_ratio_30fps_3_chromium_panels",
+        "rig_heartbeat_max_gap_ms_operator_flow_default",
+        "rig_heartbeat_max_gap_ms_operator_flow_thesis",
+        "api_restart_s",
+        "estop_latency_ms",
+    ):
+        assert key in out
 
 
 def test_simulate_takes_the_thesis_swirl_and_the_acoustic_shorthand():

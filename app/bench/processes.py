@@ -1,0 +1,251 @@
+"""The loop as it is served, across its processes (`app.bench.served`: supervised, on the wall
+clock), with clients connected:
+
+- `served_frames_lost_pct_143fps_3_ws_panels`: the thesis rig (143 fps) recording in START
+  while three WebSocket clients each take video and telemetry; the frames the camera lost
+  (gaps in the run's frame numbers), in % of the frames it made;
+- `served_frames_lost_pct_143fps_chromium_panel`: the same with one Chromium panel open;
+- `served_engine_fps_ratio_30fps_3_chromium_panels`: the default rig's frame rate with three
+  Chromium panels open, over none;
+- `rig_heartbeat_max_gap_ms_operator_flow_<rig>`: the longest gap between the rig's heartbeats
+  (the supervisor's verdict) while an operator works — a panel open, `/docs` opened, the
+  schema fetched three times, a recorded ACOUSTIC run and its report, a campaign queued and
+  aborted — with the limit and the supervisor's trips (0 is the goal);
+- `api_restart_s`: kill -9 of the API's process to an open panel live again.
+
+Without Chromium, the panel's numbers are null and `processes_panel_skipped` says why.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import csv
+import os
+import re
+import signal
+import tempfile
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import httpx
+from websockets.asyncio.client import connect
+
+from app.bench.panel import CHROMIUM, launch
+from app.bench.served import Served, frame_rate, start, wait_until
+
+if TYPE_CHECKING:
+    from playwright.sync_api import Browser, Page
+
+THESIS_RIG = Path(__file__).resolve().parents[2] / "config" / "thesis-rig.toml"
+WS_CLIENTS = 3
+VERDICT = re.compile(r"longest heartbeat gap (\d+) ms \(limit (\d+) ms\)")
+
+
+def _lock(api: httpx.Client) -> dict[str, str]:
+    return {"X-Helixlab-Lock": api.post("/lock", json={"force": True}).json()["key"]}
+
+
+@contextmanager
+def _served(config: Path | None = None) -> Iterator[Served]:
+    with tempfile.TemporaryDirectory(prefix="helixlab-bench-processes-") as scratch:
+        served = start(Path(scratch), config)
+        try:
+            yield served
+        finally:
+            served.stop()
+
+
+def _frames_lost_pct(run_dir: Path) -> float:
+    """Frames the camera made that the run has no row for (its numbers skipped), in %."""
+    with (run_dir / "telemetry.csv").open(newline="") as table:
+        frames = [int(row["frame"]) for row in csv.DictReader(table)]
+    made = frames[-1] - frames[0] + 1
+    return 100.0 * (made - len(frames)) / made
+
+
+def _recorded_hover(served: Served, seconds: float, load: Any) -> float:
+    """START, recording, for `seconds` with `load` running; the run's frames lost in %."""
+    with httpx.Client(base_url=served.base, timeout=10) as api:
+        lock = _lock(api)
+        api.post("/start", headers=lock).raise_for_status()
+        time.sleep(2.0)  # tracking settled, the clients connected
+        api.post("/record", headers=lock).raise_for_status()
+        run_id = _wait_for_run(api)
+        with load():
+            time.sleep(seconds)
+        api.post("/stop", headers=lock).raise_for_status()
+        wait_until(lambda: api.get(f"/runs/{run_id}").json()["status"] != "running", 30)
+    return _frames_lost_pct(served.data_dir / "runs" / run_id)
+
+
+def _wait_for_run(api: httpx.Client) -> str:
+    found: list[str] = []
+
+    def recording() -> bool:
+        run = api.get("/state").json()["active_run"]
+        if run:
+            found.append(run)
+        return bool(run)
+
+    wait_until(recording, 30)
+    return found[0]
+
+
+@contextmanager
+def _ws_clients(served: Served, clients: int) -> Iterator[None]:
+    """`clients` clients, each with a video and a telemetry socket, reading as fast as they can."""
+    stop = threading.Event()
+
+    async def read(url: str) -> None:
+        async with connect(url, max_size=None) as ws:
+            while not stop.is_set():
+                try:
+                    await asyncio.wait_for(ws.recv(), timeout=0.5)
+                except TimeoutError:
+                    continue
+
+    async def main() -> None:
+        base = f"ws://127.0.0.1:{served.port}/api/v1/ws"
+        urls = [f"{base}/{path}" for _ in range(clients) for path in ("video", "telemetry")]
+        await asyncio.gather(*(read(url) for url in urls))
+
+    thread = threading.Thread(target=lambda: asyncio.run(main()), daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join(timeout=10)
+
+
+def _open_panel(browser: Browser, served: Served) -> Page:
+    page = browser.new_context(viewport={"width": 1400, "height": 1000}).new_page()
+    page.goto(served.url)
+    page.wait_for_function("window.helixlabPanel.stats.videoFrames > 10", timeout=60_000)
+    return page
+
+
+def _live(page: Page) -> bool:
+    return bool(page.evaluate("window.helixlabPanel.store.state.connection === 'connected'"))
+
+
+def _operator_flow(served: Served, browser: Browser | None) -> None:
+    """What an operator does in a session, each step as the panel or a script does it."""
+    if browser is not None:
+        page = _open_panel(browser, served)
+        page.goto(f"{served.url}/docs")
+        page.wait_for_selector(".swagger-ui .opblock", timeout=60_000)
+        page.goto(served.url)
+    with httpx.Client(base_url=served.base, timeout=60) as api:
+        for _ in range(3):
+            httpx.get(f"{served.url}/openapi.json", timeout=60).raise_for_status()
+        lock = _lock(api)
+        api.post("/start", headers=lock).raise_for_status()
+        api.post("/record", headers=lock).raise_for_status()
+        run_id = _wait_for_run(api)
+        api.post("/acoustic/on", headers=lock).raise_for_status()
+        time.sleep(3.0)
+        api.post("/acoustic/off", headers=lock).raise_for_status()
+        time.sleep(1.0)
+        api.post("/stop", headers=lock).raise_for_status()
+        wait_until(lambda: api.get(f"/runs/{run_id}").json()["status"] != "running", 30)
+        api.get(f"/runs/{run_id}/report").raise_for_status()
+        campaign = {"steps": [{"action": "hover", "duration_s": 60}]}
+        campaign_id = api.post("/campaigns", json=campaign, headers=lock).json()["id"]
+        wait_until(lambda: api.get("/state").json()["active_campaign"] == campaign_id, 30)
+        api.post(f"/campaigns/{campaign_id}/abort", headers=lock).raise_for_status()
+
+
+def heartbeat_in_operator_flow(config: Path | None, browser: Browser | None) -> dict[str, float]:
+    with tempfile.TemporaryDirectory(prefix="helixlab-bench-flow-") as scratch:
+        served = start(Path(scratch), config)
+        try:
+            _operator_flow(served, browser)
+        finally:
+            log = served.stop()
+    gap_ms, limit_ms = (int(v) for v in VERDICT.findall(log)[-1])
+    return {"gap_ms": gap_ms, "limit_ms": limit_ms, "trips": log.count("killed by the supervisor")}
+
+
+def api_restart_s(browser: Browser) -> float:
+    """kill -9 of the API to the panel live again (it reconnects by itself)."""
+    with _served() as served:
+        page = _open_panel(browser, served)
+        killed_at = time.monotonic()
+        os.kill(served.pid("API"), signal.SIGKILL)
+        wait_until(lambda: not _live(page), 10, interval_s=0.01)
+        wait_until(lambda: _live(page), 60, interval_s=0.01)
+        return time.monotonic() - killed_at
+
+
+@contextmanager
+def _chromium() -> Iterator[tuple[Browser | None, str | None]]:
+    """Debian's Chromium through Playwright, or None and why not."""
+    try:
+        from playwright.sync_api import sync_playwright  # a dev dependency
+    except ImportError:
+        yield None, "playwright is not installed"
+        return
+    if not CHROMIUM.exists():
+        yield None, f"no Chromium at {CHROMIUM}"
+        return
+    with sync_playwright() as playwright:
+        browser = launch(playwright)
+        try:
+            yield browser, None
+        finally:
+            browser.close()
+
+
+def process_benchmarks(seconds: float) -> dict[str, Any]:
+    results: dict[str, Any] = {
+        "served_frames_lost_pct_143fps_chromium_panel": None,
+        "served_engine_fps_ratio_30fps_3_chromium_panels": None,
+        "api_restart_s": None,
+    }
+    with _served(THESIS_RIG) as served:
+        results["served_frames_lost_pct_143fps_3_ws_panels"] = _recorded_hover(
+            served, seconds, lambda: _ws_clients(served, WS_CLIENTS)
+        )
+    with _chromium() as (browser, skipped):
+        if browser is None:
+            results["processes_panel_skipped"] = skipped
+        else:
+            results.update(_with_browser(browser, seconds))
+        for name, config in (("default", None), ("thesis", THESIS_RIG)):
+            flow = heartbeat_in_operator_flow(config, browser)
+            results[f"rig_heartbeat_max_gap_ms_operator_flow_{name}"] = flow["gap_ms"]
+            results[f"rig_heartbeat_limit_ms_{name}"] = flow["limit_ms"]
+            results[f"supervisor_trips_operator_flow_{name}"] = flow["trips"]
+    return results
+
+
+def _with_browser(browser: Browser, seconds: float) -> dict[str, Any]:
+    results: dict[str, Any] = {}
+    with _served(THESIS_RIG) as served:
+
+        @contextmanager
+        def panel() -> Iterator[None]:
+            page = _open_panel(browser, served)
+            try:
+                yield
+            finally:
+                page.context.close()
+
+        results["served_frames_lost_pct_143fps_chromium_panel"] = _recorded_hover(
+            served, seconds, panel
+        )
+    with _served() as served:
+        time.sleep(2.0)
+        alone_fps = frame_rate(served, seconds)
+        pages = [_open_panel(browser, served) for _ in range(3)]
+        crowded_fps = frame_rate(served, seconds)
+        for page in pages:
+            page.context.close()
+    results["served_engine_fps_ratio_30fps_3_chromium_panels"] = crowded_fps / alone_fps
+    results["api_restart_s"] = api_restart_s(browser)
+    return results
