@@ -1,5 +1,6 @@
 // Live two-view video on a canvas, with the overlay drawn here from the telemetry of the same
-// frame (each video message starts with its frame number): regions, estimate, target, its
+// frame, or the latest before it (each video message starts with its frame number; both come
+// at the display's rate, not always of the same frames): regions, estimate, target, its
 // threshold box, the last seconds' trail. A click sets the target: x–y view → x, y; x–z → x, z.
 // The video socket closes while the tab is hidden.
 import { useEffect, useRef } from "preact/hooks";
@@ -10,6 +11,17 @@ import { stats, store, telemetryBus } from "./store.js";
 import { centre, fromPixel, toPixel } from "./view.js";
 
 const FRAMES_KEPT = 300; // telemetry kept to pair with late video frames
+
+/** The telemetry of `frame`, or of the latest frame before it that has some. */
+function telemetryOf(frames, frame) {
+  const exact = frames.get(frame);
+  if (exact) return exact;
+  let best;
+  for (const [number, message] of frames) {
+    if (number <= frame && (!best || number > best.frame)) best = message;
+  }
+  return best;
+}
 const TRAIL_S = 5;
 const COLOURS = { region: "#3b82f6", estimate: "#16a34a", target: "#dc2626", trail: "#f59e0b", pending: "#d946ef" };
 
@@ -102,7 +114,7 @@ export function Video() {
           const ctx = c.getContext("2d");
           ctx.drawImage(bitmap, 0, 0);
           const view = store.state.server && store.state.server.view;
-          if (view) drawOverlay(ctx, view, frames.get(frame), trail, store.state.target);
+          if (view) drawOverlay(ctx, view, telemetryOf(frames, frame), trail, store.state.target);
           label.current.textContent = `frame ${frame}`;
           stats.videoFrames += 1;
         }
