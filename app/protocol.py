@@ -362,6 +362,7 @@ def connect(path: Path, client: str, timeout_s: float = 5.0) -> Handshake:
     """Connect to the rig at `path` and shake hands (blocking). OSError if nothing answers,
     RigError if it refuses."""
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    fds: list[int] = []
     try:
         sock.settimeout(timeout_s)
         sock.connect(str(path))
@@ -370,8 +371,6 @@ def connect(path: Path, client: str, timeout_s: float = 5.0) -> Handshake:
         hello = {"type": "hello", "protocol": PROTOCOL_VERSION, "client": client}
         sock.sendall(encode(hello))
         first, fds, _, _ = socket.recv_fds(sock, 1 << 20, 1)
-        if not first:
-            raise RigError(ErrorKind.DISCONNECTED, "the rig closed the connection")
         receiver = Receiver(sock, first)
         welcome = receiver.receive()
         if welcome is None:
@@ -383,6 +382,8 @@ def connect(path: Path, client: str, timeout_s: float = 5.0) -> Handshake:
         sock.settimeout(None)
         return Handshake(sock, welcome, fds[0] if fds else None, receiver)
     except BaseException:
+        for fd in fds:
+            os.close(fd)
         sock.close()
         raise
 

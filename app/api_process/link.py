@@ -15,7 +15,7 @@ import itertools
 import logging
 import time
 from collections import OrderedDict, deque
-from collections.abc import Awaitable, Callable
+from collections.abc import Callable, Coroutine
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -88,7 +88,7 @@ class RigLink:
         self.engine = EngineState()
         self.ring: FrameRing | None = None
         self.connected = asyncio.Event()
-        self.on_connect: list[Callable[[], Awaitable[None]]] = []
+        self.on_connect: list[Callable[[], Coroutine[Any, Any, None]]] = []
         self.frame_listeners: list[FrameListener] = []
         self._clients: set[TelemetryClient] = set()
         self._recent: OrderedDict[int, dict[str, Any]] = OrderedDict()
@@ -124,8 +124,8 @@ class RigLink:
             self._writer = writer
             writer.write(encode({"type": "subscribe", "telemetry_fps": self.telemetry_fps}))
             self.connected.set()
-            for hook in self.on_connect:
-                await hook()
+            for hook in self.on_connect:  # they ask the rig: the replies need the loop below
+                self._in_background(hook())
             try:
                 while (received := await read_message(reader)) is not None:
                     self._dispatch(*received)
@@ -232,9 +232,12 @@ class RigLink:
         if wanted != self.telemetry_fps:
             self.telemetry_fps = wanted
             if self._writer is not None:
-                task = asyncio.create_task(self._tell_rate(wanted))
-                self._background.add(task)
-                task.add_done_callback(self._background.discard)
+                self._in_background(self._tell_rate(wanted))
+
+    def _in_background(self, work: Coroutine[Any, Any, None]) -> None:
+        task = asyncio.create_task(work)
+        self._background.add(task)  # kept until done: the loop holds tasks weakly
+        task.add_done_callback(self._background.discard)
 
     async def _tell_rate(self, fps: float) -> None:
         with contextlib.suppress(RigError):

@@ -25,6 +25,7 @@ if TYPE_CHECKING:
     from app.rig_process.sessions import Session
 
 STATUS_PERIOD_S = 0.25  # how often the status is compared with what was last sent
+MAX_QUEUED = 64  # snapshots beyond this many waiting are not queued: a late publisher skips
 STATUS_EVENTS = frozenset({"mode", "fault", "setting", "setting_restored", "lock_forced"})
 _STATUS = object()  # an item asking for the status to be sent now if it changed
 _STOP = object()
@@ -139,7 +140,7 @@ class StatusReader:
 
 
 class Publisher:
-    def __init__(self, service: RigService, ring: FrameRing | None) -> None:
+    def __init__(self, service: RigService, ring: FrameRing) -> None:
         self._service = service
         self._ring = ring
         self._status = StatusReader(service)
@@ -147,7 +148,6 @@ class Publisher:
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._sessions: list[Session] = []  # subscribed, in this thread only
         self._frames = Pace()  # images into the ring, at the fastest rate a session asked
-        self.frames_written = 0
         service.engine.subscribe(self._receive)
         self._thread = threading.Thread(target=self._run, name="publisher", daemon=True)
         self._thread.start()
@@ -155,7 +155,10 @@ class Publisher:
     # --- from other threads -----------------------------------------------------------------
 
     def _receive(self, message: Message) -> None:
-        """On the engine's thread: only queued."""
+        """On the engine's thread: only queued (a snapshot only while the queue is short: each
+        holds its image, and a publisher held off must not hold the rig's memory)."""
+        if isinstance(message, Snapshot) and self._queue.qsize() > MAX_QUEUED:
+            return
         self._queue.put(message)
 
     def reply(self, session: Session, message: dict[str, Any]) -> None:
@@ -232,12 +235,11 @@ class Publisher:
         """The image into the ring if one is due at the fastest rate a session asked for."""
         self._frames.fps = max(s.frames_fps for s in sessions)
         image = snapshot.image
-        if self._ring is None or image is None or not self._frames.due(now_s):
+        if image is None or not self._frames.due(now_s):
             return
         if image.shape != (self._ring.height, self._ring.width):
             return  # a camera delivering another size than configured: no video, the loop on
         slot, sequence = self._ring.write(snapshot.frame, image)
-        self.frames_written += 1
         note = encode(
             {"type": "frame", "frame": snapshot.frame, "slot": slot, "sequence": sequence}
         )

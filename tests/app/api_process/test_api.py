@@ -414,3 +414,18 @@ def test_the_panel_and_the_docs_are_served_with_no_outside_asset(client):
     assert not re.search(r"https?://", docs)
     assert client.get("/vendor/swagger-ui/swagger-ui-bundle.js").status_code == 200
     assert client.get("/redoc").status_code == 404
+
+
+def test_the_api_connects_again_by_itself_when_the_rigs_connection_drops(tmp_path):
+    config = RigConfig()
+    with (
+        RigHost(config, tmp_path, virtual_time=True) as rig,
+        TestClient(create_app(config, tmp_path, rig.socket_path)) as client,
+    ):
+        control = locked(client)
+        (first,) = rig.sessions
+        first.close()  # as when the rig drops a client that stopped reading
+        wait_for(lambda: [s for s in rig.sessions if s is not first])
+        wait_for(lambda: client.get("/api/v1/state").json()["rig_connected"])
+        assert client.post("/api/v1/start", headers=control).json() == {"mode": "START"}
+        assert client.get("/api/v1/state", headers=control).json()["lock"]["yours"]
