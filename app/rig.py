@@ -253,11 +253,16 @@ def assemble(
             daqmx, feed, address = _simulated_daqmx(config, twin, opened)
         output = _coil_output(config, twin, address, opened, after_coil_write)
         coils = GuardedCoilOutput(output, coil_limits(config))
+        simulated_generator = SimulatedGenerator() if config.generator.simulated else None
+        camera = _camera(config, twin, simulated_generator, feed, pace)
+        _warm_up(config, twin, camera)
+        coils.start()  # after the warm-up: from now on the stream must be fed on time
+        opened.callback(coils.stop)
+        if daqmx is not None:
+            opened.callback(daqmx.run_free)  # before the stop: the ramp down plays without frames
 
-        simulated_generator = None
         resource = config.generator.visa_resource
-        if config.generator.simulated:
-            simulated_generator = SimulatedGenerator()
+        if simulated_generator is not None:
             # on loopback, for the real driver over pyvisa; nobody else may connect, and once
             # the driver has, nothing listens
             server = PrivateScpiServer(simulated_generator)
@@ -272,14 +277,8 @@ def assemble(
         generator = GuardedFunctionGenerator(driver, generator_limits(config))
         generator.output_off()  # whatever it was left doing, it starts silent
 
-        camera = _camera(config, twin, simulated_generator, feed, pace)
         camera.open()
         opened.callback(camera.close)
-        _warm_up(config, twin, camera)
-        coils.start()  # last: from now on the stream must be fed on time
-        opened.callback(coils.stop)
-        if daqmx is not None:
-            opened.callback(daqmx.run_free)  # before the stop: the ramp down plays without frames
         opened.callback(generator.output_off)  # closing runs backwards: the transducer first
     except BaseException:
         opened.close()
@@ -294,9 +293,9 @@ def assemble(
 
 
 def _warm_up(config: RigConfig, twin: Twin | None, camera: Camera) -> None:
-    """The compiled code of the first frame loaded — the twin's kernels, the renderer's, the
-    vision's (together 300 ms here) — before the coil stream starts: loaded while the stream ran,
-    they held it off its buffer until the card underflowed."""
+    """The compiled code of a simulated rig's first frame loaded — the twin's kernels, the
+    renderer's, the vision's (together 300 ms here) — before the coil stream starts: loaded
+    while the stream ran, they held it off its buffer until the card underflowed."""
     if twin is None:
         return
     twin.warm_up()

@@ -8,9 +8,10 @@ clock), with clients connected:
 - `served_engine_fps_ratio_30fps_3_chromium_panels`: the default rig's frame rate with three
   Chromium panels open, over none;
 - `rig_heartbeat_max_gap_ms_operator_flow_<rig>`: the longest gap between the rig's heartbeats
-  (the supervisor's verdict) while an operator works — a panel open, `/docs` opened, the
-  schema fetched three times, a recorded ACOUSTIC run and its report, a campaign queued and
-  aborted — with the limit and the supervisor's trips (0 is the goal);
+  (the supervisor's verdict) over a session in which an operator works — a panel open, `/docs`
+  opened, the schema fetched three times, a recorded ACOUSTIC run and its report, a campaign
+  queued and aborted — besides the measurements above, with the limit and the supervisor's
+  trips (0 is the goal);
 - `api_restart_s`: kill -9 of the API's process to an open panel live again.
 
 Without Chromium, the panel's numbers are null and `processes_panel_skipped` says why.
@@ -50,13 +51,20 @@ def _lock(api: httpx.Client) -> dict[str, str]:
 
 
 @contextmanager
-def _served(config: Path | None = None) -> Iterator[Served]:
+def _served(
+    config: Path | None, verdicts: dict[str, dict[str, int]], name: str
+) -> Iterator[Served]:
+    """The served system on `config`; once stopped, the supervisor's verdict on its heartbeat
+    over the whole session, into `verdicts[name]`."""
     with tempfile.TemporaryDirectory(prefix="helixlab-bench-processes-") as scratch:
         served = start(Path(scratch), config)
         try:
             yield served
         finally:
-            served.stop()
+            log = served.stop()
+            gap_ms, limit_ms = (int(v) for v in VERDICT.findall(log)[-1])
+            trips = log.count("killed by the supervisor")
+            verdicts[name] = {"gap_ms": gap_ms, "limit_ms": limit_ms, "trips": trips}
 
 
 def _frames_lost_pct(run_dir: Path) -> float:
@@ -160,26 +168,26 @@ def _operator_flow(served: Served, browser: Browser | None) -> None:
         api.post(f"/campaigns/{campaign_id}/abort", headers=lock).raise_for_status()
 
 
-def heartbeat_in_operator_flow(config: Path | None, browser: Browser | None) -> dict[str, float]:
-    with tempfile.TemporaryDirectory(prefix="helixlab-bench-flow-") as scratch:
-        served = start(Path(scratch), config)
-        try:
-            _operator_flow(served, browser)
-        finally:
-            log = served.stop()
-    gap_ms, limit_ms = (int(v) for v in VERDICT.findall(log)[-1])
-    return {"gap_ms": gap_ms, "limit_ms": limit_ms, "trips": log.count("killed by the supervisor")}
+def api_restart_s(browser: Browser, served: Served) -> float:
+    """kill -9 of the API to an open panel live again (it reconnects by itself)."""
+    page = _open_panel(browser, served)
+    killed_at = time.monotonic()
+    os.kill(served.pid("API"), signal.SIGKILL)
+    wait_until(lambda: not _live(page), 10, interval_s=0.01)
+    wait_until(lambda: _live(page), 60, interval_s=0.01)
+    restarted_s = time.monotonic() - killed_at
+    page.context.close()
+    return restarted_s
 
 
-def api_restart_s(browser: Browser) -> float:
-    """kill -9 of the API to the panel live again (it reconnects by itself)."""
-    with _served() as served:
-        page = _open_panel(browser, served)
-        killed_at = time.monotonic()
-        os.kill(served.pid("API"), signal.SIGKILL)
-        wait_until(lambda: not _live(page), 10, interval_s=0.01)
-        wait_until(lambda: _live(page), 60, interval_s=0.01)
-        return time.monotonic() - killed_at
+@contextmanager
+def _panel(browser: Browser | None, served: Served) -> Iterator[None]:
+    page = None if browser is None else _open_panel(browser, served)
+    try:
+        yield
+    finally:
+        if page is not None:
+            page.context.close()
 
 
 @contextmanager
@@ -202,50 +210,34 @@ def _chromium() -> Iterator[tuple[Browser | None, str | None]]:
 
 
 def process_benchmarks(seconds: float) -> dict[str, Any]:
-    results: dict[str, Any] = {
-        "served_frames_lost_pct_143fps_chromium_panel": None,
-        "served_engine_fps_ratio_30fps_3_chromium_panels": None,
-        "api_restart_s": None,
-    }
-    with _served(THESIS_RIG) as served:
-        results["served_frames_lost_pct_143fps_3_ws_panels"] = _recorded_hover(
-            served, seconds, lambda: _ws_clients(served, WS_CLIENTS)
-        )
+    """Two sessions, one per rig, each ending in the supervisor's verdict on all it did."""
+    results: dict[str, Any] = {}
+    verdicts: dict[str, dict[str, int]] = {}
     with _chromium() as (browser, skipped):
         if browser is None:
             results["processes_panel_skipped"] = skipped
-        else:
-            results.update(_with_browser(browser, seconds))
-        for name, config in (("default", None), ("thesis", THESIS_RIG)):
-            flow = heartbeat_in_operator_flow(config, browser)
-            results[f"rig_heartbeat_max_gap_ms_operator_flow_{name}"] = flow["gap_ms"]
-            results[f"rig_heartbeat_limit_ms_{name}"] = flow["limit_ms"]
-            results[f"supervisor_trips_operator_flow_{name}"] = flow["trips"]
-    return results
-
-
-def _with_browser(browser: Browser, seconds: float) -> dict[str, Any]:
-    results: dict[str, Any] = {}
-    with _served(THESIS_RIG) as served:
-
-        @contextmanager
-        def panel() -> Iterator[None]:
-            page = _open_panel(browser, served)
-            try:
-                yield
-            finally:
-                page.context.close()
-
-        results["served_frames_lost_pct_143fps_chromium_panel"] = _recorded_hover(
-            served, seconds, panel
-        )
-    with _served() as served:
-        time.sleep(2.0)
-        alone_fps = frame_rate(served, seconds)
-        pages = [_open_panel(browser, served) for _ in range(3)]
-        crowded_fps = frame_rate(served, seconds)
-        for page in pages:
-            page.context.close()
-    results["served_engine_fps_ratio_30fps_3_chromium_panels"] = crowded_fps / alone_fps
-    results["api_restart_s"] = api_restart_s(browser)
+        with _served(THESIS_RIG, verdicts, "thesis") as served:
+            results["served_frames_lost_pct_143fps_3_ws_panels"] = _recorded_hover(
+                served, seconds, lambda: _ws_clients(served, WS_CLIENTS)
+            )
+            results["served_frames_lost_pct_143fps_chromium_panel"] = (
+                None
+                if browser is None
+                else _recorded_hover(served, seconds, lambda: _panel(browser, served))
+            )
+            _operator_flow(served, browser)
+        with _served(None, verdicts, "default") as served:
+            ratio = None
+            if browser is not None:
+                time.sleep(2.0)
+                alone_fps = frame_rate(served, seconds)
+                with _panel(browser, served), _panel(browser, served), _panel(browser, served):
+                    ratio = frame_rate(served, seconds) / alone_fps
+            results["served_engine_fps_ratio_30fps_3_chromium_panels"] = ratio
+            _operator_flow(served, browser)
+            results["api_restart_s"] = None if browser is None else api_restart_s(browser, served)
+    for name, verdict in verdicts.items():
+        results[f"rig_heartbeat_max_gap_ms_operator_flow_{name}"] = verdict["gap_ms"]
+        results[f"rig_heartbeat_limit_ms_{name}"] = verdict["limit_ms"]
+        results[f"supervisor_trips_operator_flow_{name}"] = verdict["trips"]
     return results

@@ -22,6 +22,7 @@ import argparse
 import gc
 import ipaddress
 import os
+import signal
 import socket
 import sys
 from pathlib import Path
@@ -52,6 +53,9 @@ def register(commands: Any) -> None:
         help="no supervisor process: nothing makes the outputs safe if the server dies",
     )
     p.set_defaults(handler=run)
+
+
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT)
 
 
 def say(message: str) -> None:
@@ -135,19 +139,30 @@ def run(args: argparse.Namespace) -> int:
 
 
 def in_one_process(config: RigConfig, root: Path, host: str, port: int, virtual_time: bool) -> int:
-    """The rig and the API in threads of this process, over the rig's socket as ever."""
+    """The rig and the API in threads of this process, over the rig's socket as ever. A stop
+    signal switches the outputs off first; uvicorn passes it on once it has stopped, which
+    here is only noted, so that the rig is closed (its run too) before the process ends."""
     from app.api_process.app import create_app
     from app.api_process.serving import ApiServer
     from app.rig_process.host import RigHost
 
-    note("starting the rig (the first run on a machine compiles the twin, about 20 s)")
-    with RigHost(config, root, virtual_time=virtual_time) as rig:
-        # What start-up made (the twin, compiled code) lives as long as the process: kept out
-        # of the collector, a full collection stays short.
-        gc.freeze()
-        say(f"serving on http://{host}:{port} (docs at /docs); data in {root}")
-        if rig.service.read_only is not None:
-            say(f"READ-ONLY, nothing will be recorded: {rig.service.read_only}")
-        app = create_app(config, root, rig.socket_path)
-        ApiServer(app, host=host, port=port, on_stop=rig.make_safe).run()
+    received: list[int] = []
+    previous = {s: signal.signal(s, lambda n, _: received.append(n)) for s in STOP_SIGNALS}
+    try:
+        note("starting the rig (the first run on a machine compiles the twin, about 20 s)")
+        with RigHost(config, root, virtual_time=virtual_time) as rig:
+            # What start-up made (the twin, compiled code) lives as long as the process: kept
+            # out of the collector, a full collection stays short.
+            gc.freeze()
+            say(f"serving on http://{host}:{port} (docs at /docs); data in {root}")
+            if rig.service.read_only is not None:
+                say(f"READ-ONLY, nothing will be recorded: {rig.service.read_only}")
+            if received:  # stopped while it started: nothing to serve
+                rig.make_safe(f"signal {signal.Signals(received[0]).name}")
+                return 0
+            app = create_app(config, root, rig.socket_path)
+            ApiServer(app, host=host, port=port, on_stop=rig.make_safe).run()
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
     return 0

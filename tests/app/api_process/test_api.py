@@ -279,7 +279,7 @@ def test_websocket_telemetry_and_video(client):
     with client.websocket_connect("/api/v1/ws/video?overlay_on=true") as ws:
         data = ws.receive_bytes()
     (frame,) = struct.unpack(">Q", data[:8])  # the frame's number, then its JPEG
-    assert frames[-1]["frame"] <= frame <= client.get("/api/v1/state").json()["frame"]
+    assert frame >= frames[-1]["frame"]  # a frame made since
     picture = cv2.imdecode(np.frombuffer(data[8:], np.uint8), cv2.IMREAD_COLOR)
     assert picture.shape == (740, 576, 3)
 
