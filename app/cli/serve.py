@@ -134,7 +134,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_supervisor:
         from app.supervisor.process import supervise
 
-        return supervise(rig_command(args, root), api_command(args, root), config, root)
+        rig, api = rig_command(args, root), api_command(args, root)
+        return supervise(rig, api, config, root, virtual_time=args.virtual_time)
     return in_one_process(config, root, args.host, args.port, args.virtual_time)
 
 

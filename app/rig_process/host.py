@@ -12,7 +12,6 @@ from typing import Any
 
 from app.config import RigConfig
 from app.protocol import PROTOCOL_VERSION, FrameRing, rig_socket
-from app.rig import generator_limits
 from app.rig_process.publisher import Publisher, telemetry_message
 from app.rig_process.requests import Requests
 from app.rig_process.service import RigService
@@ -29,7 +28,6 @@ class RigHost:
         virtual_time: bool = False,
         heartbeat: HeartbeatSender | None = None,
         priority: str = "as started",
-        socket_path: Path | None = None,
     ) -> None:
         self.service = RigService(config, data_root, virtual_time=virtual_time, heartbeat=heartbeat)
         try:
@@ -39,7 +37,7 @@ class RigHost:
             self.requests = Requests(self.service, self.publisher)
             self.description = describe(self.service, priority)
             self.listener = Listener(
-                socket_path or rig_socket(data_root),
+                rig_socket(data_root),
                 self._welcome,
                 self.ring.fileno(),
                 self.requests,
@@ -122,7 +120,7 @@ def describe(service: RigService, priority: str) -> dict[str, Any]:
             "transducer_power_max_mw": generator.power_max_w * 1e3,
             "transducer_band_hz": generator.transducer_band_hz,
         },
-        "generator_limits": dataclasses.asdict(generator_limits(config)),
+        "generator_limits": dataclasses.asdict(generator),  # for previews in the API
         "view": {
             "xy": dataclasses.asdict(vision.xy),
             "xz": dataclasses.asdict(vision.xz),

@@ -90,13 +90,19 @@ class ApiChild:
 
 
 def supervise(
-    rig_command: Sequence[str], api_command: Sequence[str], config: RigConfig, data_root: Path
+    rig_command: Sequence[str],
+    api_command: Sequence[str],
+    config: RigConfig,
+    data_root: Path,
+    *,
+    virtual_time: bool = False,
 ) -> int:
     """Run the rig (and the API beside it) until the rig ends; 0 when it stopped in order, 1
     when it had to be made safe. Stop signals are only noted (and passed on) until the end: a
-    second Ctrl-C cannot interrupt the making safe."""
+    second Ctrl-C cannot interrupt the making safe. On the wall clock the supervisor asks for
+    the rig's scheduling too: it must read the heartbeat as promptly as the rig sends it."""
     preload(config)
-    if "--virtual-time" not in rig_command:
+    if not virtual_time:
         s = config.supervisor
         say(raise_priority(s.rig_nice, s.rig_realtime_priority))
     received: list[int] = []

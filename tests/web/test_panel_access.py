@@ -81,7 +81,7 @@ def test_the_panel_outlives_its_api_process_and_shows_the_same_run(panels, tmp_p
         expect(connection).to_have_text("live", timeout=30_000)
         expect(run).to_contain_text(run_id)
         expect(page.get_by_test_id("mode")).to_have_text("START")
-        shoot(page, "12-api-restarted")
+        shoot(page, "11-api-restarted")
     finally:
         panels.close()
         stop_server(server)
