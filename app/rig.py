@@ -293,14 +293,21 @@ def assemble(
 
 
 def _warm_up(config: RigConfig, twin: Twin | None, camera: Camera) -> None:
-    """The compiled code of a simulated rig's first frame loaded — the twin's kernels, the
-    renderer's, the vision's (together 300 ms here) — before the coil stream starts: loaded
-    while the stream ran, they held it off its buffer until the card underflowed."""
+    """What a simulated rig computes once, done before the coil stream starts and the loop
+    runs on the clock: the first frame's compiled code (the twin's kernels, the renderer's,
+    the vision's: 300 ms here; loaded while the stream ran, they held it off its buffer until
+    the card underflowed), and the transducer's scattering at the configured carrier (80 ms at
+    the first ACOUSTIC, in the loop's step: frames lost at 143 fps)."""
     if twin is None:
         return
     twin.warm_up()
     if isinstance(camera, SimulatedCamera):
         estimate(camera.warm_up(), vision_settings(config))
+    if config.generator.simulated:
+        acoustic = config.acoustic
+        twin.acoustic_load(
+            acoustic_chain(config).field_at(acoustic.amplitude_vpp, acoustic.frequency_hz, None)
+        )
 
 
 def _amplifiers(config: RigConfig) -> tuple[AmplifierModel, AmplifierModel, AmplifierModel]:

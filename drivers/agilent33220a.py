@@ -186,29 +186,37 @@ class Agilent33220A:
         return self._verified(settings)
 
     def read_settings(self) -> GeneratorSettings:
-        number = self._query_number
+        """Everything that decides the output, in one compound query (one round trip: nine
+        took the loop 50 ms in a busy process; IEEE 488.2 joins the answers with ';')."""
+        queries = ("BURS:STAT?", "BURS:NCYC?", "BURS:INT:PER?", "BURS:PHAS?", "TRIG:SOUR?",
+                   "FREQ?", "VOLT?", "VOLT:OFFS?", "OUTP?")  # fmt: skip
+        message = ";:".join(queries)
+        answers = self._query(message).split(";")
+        if len(answers) != len(queries):
+            raise InstrumentError(f"33220A answered {message!r} with {';'.join(answers)!r}")
+        said = dict(zip(queries, (a.strip() for a in answers), strict=True))
+
+        def number(query: str) -> float:
+            try:
+                return float(said[query])
+            except ValueError:
+                raise InstrumentError(f"33220A answered {query!r} with {said[query]!r}") from None
+
         burst = None
-        if self._query("BURS:STAT?") == "1":
+        if said["BURS:STAT?"] == "1":
             burst = BurstSettings(
                 cycles=round(number("BURS:NCYC?")),
                 rate_hz=1.0 / number("BURS:INT:PER?"),
                 phase_deg=number("BURS:PHAS?"),
-                trigger_source=self._query("TRIG:SOUR?"),  # type: ignore[arg-type]
+                trigger_source=said["TRIG:SOUR?"],  # type: ignore[arg-type]
             )
         return GeneratorSettings(
             frequency_hz=number("FREQ?"),
             amplitude_vpp=number("VOLT?"),
             offset_v=number("VOLT:OFFS?"),
             burst=burst,
-            output_on=self._query("OUTP?") == "1",
+            output_on=said["OUTP?"] == "1",
         )
-
-    def _query_number(self, command: str) -> float:
-        answer = self._query(command)
-        try:
-            return float(answer)
-        except ValueError:
-            raise InstrumentError(f"33220A answered {command!r} with {answer!r}") from None
 
     def _verified(self, wanted: GeneratorSettings) -> GeneratorSettings:
         got = self.read_settings()

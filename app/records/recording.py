@@ -264,13 +264,17 @@ class Run:
         self._events.flush()
         os.fsync(self._events.fileno())
 
-    def close(self, outcome: str, reason: str) -> None:
+    def close(self, outcome: str, reason: str, after_failure: bool = False) -> None:
+        """The run's files closed and its header's outcome written; `after_failure`, the
+        frames counted from what the table holds whole (the truth, not the count of tries) —
+        otherwise the count stands, and the table is not read again at the end of every run
+        (7000 rows held the rig's GIL long enough to stall its loop 70 ms)."""
         if self._segment is not None:
             self._segment.release()
         self._telemetry.close()
         self._events.close()
-        # what the table holds whole: after a failed write, the truth, not the count of tries
-        self.frames = recorded_extent(self.directory)[0]
+        if after_failure:
+            self.frames = recorded_extent(self.directory)[0]
         self.header.update(
             outcome=outcome,
             outcome_reason=reason,
@@ -425,7 +429,7 @@ class Recorder:
         with contextlib.suppress(OSError):
             run.event(Event(frame, time_s, "disk_full", detail))
         try:
-            self._finish("fault", cause)
+            self._finish("fault", cause, after_failure=True)
         except (OSError, sqlite3.Error):
             log.exception("could not close the run on a full disk")
             self.active = None
@@ -453,9 +457,9 @@ class Recorder:
         self.catalog.add_run(run.id, run.directory, self.campaign_id)
         self.active = run
 
-    def _finish(self, status: str, reason: str) -> None:
+    def _finish(self, status: str, reason: str, after_failure: bool = False) -> None:
         if self.active is None:
             return
         run, self.active = self.active, None
-        run.close(status, reason)
+        run.close(status, reason, after_failure)
         self.catalog.finish_run(run.id, status, reason, run.frames)

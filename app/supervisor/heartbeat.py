@@ -111,7 +111,8 @@ class HeartbeatMonitor:
     it: a beat older than the heartbeat limit the hello gave, or an engine step count that has
     not moved for `engine_timeout_s` (armed from the first step, so the first step may
     compile), is a hang. After STOPPING, only the exit is awaited, for `stop_timeout_s`. The
-    longest gap between beats while armed is kept for the verdict.
+    longest gap between beats while armed is kept for the verdict, and each over half the
+    limit for the log.
     """
 
     def __init__(self, engine_timeout_s: float, stop_timeout_s: float) -> None:
@@ -123,6 +124,7 @@ class HeartbeatMonitor:
         self.steps_moved_s = -math.inf
         self.stopping_since_s: float | None = None
         self.longest_gap_s = 0.0
+        self.long_gaps: list[float] = []  # gaps over half the limit, until taken (to be logged)
 
     @property
     def armed(self) -> bool:
@@ -135,8 +137,11 @@ class HeartbeatMonitor:
                 self.timeout_s = min(max(limit_s, MIN_HEARTBEAT_LIMIT_S), MAX_HEARTBEAT_LIMIT_S)
                 self.last_beat_s = now_s
             elif kind == Kind.BEAT:
-                if self.armed and self.stopping_since_s is None:
-                    self.longest_gap_s = max(self.longest_gap_s, now_s - self.last_beat_s)
+                if self.timeout_s is not None and self.stopping_since_s is None:
+                    gap_s = now_s - self.last_beat_s
+                    self.longest_gap_s = max(self.longest_gap_s, gap_s)
+                    if gap_s > 0.5 * self.timeout_s:
+                        self.long_gaps.append(gap_s)
                 self.last_beat_s = now_s
                 if value != self.steps:
                     self.steps, self.steps_moved_s = value, now_s

@@ -168,6 +168,7 @@ def _watch(
             data = os.read(beats, READ_BYTES)
             if data:
                 monitor.receive(data, time.monotonic())
+                _log_long_gaps(monitor)
             else:
                 watching = []  # the write end closed: the rig is exiting or dead
         if received and not forwarded:
@@ -184,6 +185,17 @@ def _watch(
             return f"{cause}: killed by the supervisor"
         if not forwarded:
             api.keep_running(time.monotonic())
+
+
+def _log_long_gaps(monitor: HeartbeatMonitor) -> None:
+    """A gap over half the limit is said when it ends: the margin was thin then."""
+    if monitor.long_gaps and monitor.timeout_s is not None:
+        longest_s = max(monitor.long_gaps)
+        monitor.long_gaps.clear()
+        say(
+            f"a heartbeat gap of {longest_s * 1e3:.0f} ms, over half the limit "
+            f"({monitor.timeout_s * 1e3:.0f} ms)"
+        )
 
 
 def _orderly(code: int, monitor: HeartbeatMonitor, received: list[int]) -> bool:
