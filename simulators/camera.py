@@ -95,8 +95,8 @@ class SimulatedCamera:
 
     def warm_up(self) -> Frame:
         """A frame of the twin as it is, rendered without advancing it or counting a frame,
-        and without drawing on this camera's random numbers: the renderer's compiled code
-        loaded (the first frame's 230 ms) before anything runs against the clock."""
+        and without drawing on this camera's random numbers (open or not): the renderer's
+        compiled code loaded (the first frame's 230 ms) before anything runs on the clock."""
         self._make_noise()
         image = self._render(np.random.default_rng(0)).image
         return Frame(self._number, self.twin.time_s, image)
