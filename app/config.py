@@ -20,6 +20,9 @@ NonNegative = Annotated[float, Field(ge=0)]
 NonNegativeInt = Annotated[int, Field(ge=0)]
 
 
+Text = Annotated[str, Field(max_length=200)]  # a name, a note: whatever a person types
+
+
 class Model(BaseModel):
     """Every configuration model: unknown keys refused, NaN and ±inf refused everywhere."""
 
@@ -375,12 +378,22 @@ class RigConfig(Model):
         return self
 
 
+MAX_PROBLEMS_SAID = 10
+MAX_PATH_CHARS = 80
+
+
 def problems(error: ValidationError, whole: str = "") -> str:
     """A validation error in one line: each field's dotted path and what is wrong with it
-    (`whole` names a problem with the thing itself)."""
-    return "; ".join(
-        f"{'.'.join(str(p) for p in e['loc']) or whole}: {e['msg']}" for e in error.errors()
-    )
+    (`whole` names a problem with the thing itself). Bounded: the first few problems, each
+    path cut short — a text of 40 000 unknown tables is not echoed back whole."""
+    said = []
+    for e in error.errors()[:MAX_PROBLEMS_SAID]:
+        path = ".".join(str(p) for p in e["loc"]) or whole
+        if len(path) > MAX_PATH_CHARS:
+            path = path[: MAX_PATH_CHARS - 1] + "…"
+        said.append(f"{path}: {e['msg']}")
+    more = error.error_count() - len(said)
+    return "; ".join(said) + (f"; and {more} more" if more > 0 else "")
 
 
 def load_config(path: Path | None = None) -> RigConfig:

@@ -22,6 +22,7 @@ from fastapi.middleware.cors import CORSMiddleware
 from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import HTMLResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
+from pydantic import BaseModel
 
 from app.api_process import routes, ws
 from app.api_process.access import Access
@@ -30,6 +31,7 @@ from app.api_process.guard import RequestGuard
 from app.api_process.link import RigLink
 from app.api_process.video import VideoHub
 from app.api_process.web import web_root
+from app.campaigns.spec import Campaign
 from app.config import RigConfig
 from app.records.catalog import Catalog
 
@@ -37,10 +39,18 @@ SWAGGER = "/vendor/swagger-ui"
 RIG_TIMEOUT_S = 300.0  # the rig's first start on a machine compiles the twin
 
 
+MAX_ECHO_CHARS = 200
+
+
 def _json_safe(value: Any) -> Any:
-    """`value` with every NaN and infinity as text: JSON has no spelling for them."""
+    """`value` with every NaN and infinity as text (JSON has no spelling for them), and every
+    string short and whole: a refusal echoes what it refused, never megabytes of it, and a
+    lone surrogate (half a character) cannot be encoded into the reply."""
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)
+    if isinstance(value, str):
+        short = value if len(value) <= MAX_ECHO_CHARS else value[: MAX_ECHO_CHARS - 1] + "…"
+        return short.encode(errors="backslashreplace").decode()
     if isinstance(value, dict):
         return {k: _json_safe(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
@@ -69,6 +79,7 @@ def create_app(
             yield
         finally:
             api.video.close()
+            api.intake.close()
             api.catalog.close()
             await api.link.close()
 
@@ -111,5 +122,14 @@ def create_app(
         )
 
     app.mount("/", StaticFiles(directory=web_root(), html=True), name="panel")
-    app.openapi()  # built now, once: a fetch of /openapi.json is then a copy
+    _add_schema(app.openapi(), Campaign)  # built now, once: /openapi.json is then a copy
     return app
+
+
+def _add_schema(openapi: dict[str, Any], model: type[BaseModel]) -> None:
+    """`model`'s schema among the components, for a body that a route reads itself."""
+    schema = model.model_json_schema(ref_template="#/components/schemas/{model}")
+    components = openapi.setdefault("components", {}).setdefault("schemas", {})
+    for name, definition in schema.pop("$defs", {}).items():
+        components.setdefault(name, definition)
+    components[model.__name__] = schema

@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Body, Depends, HTTPException, Request, Response, status
+from fastapi import APIRouter, Body, Depends, HTTPException, Query, Request, Response, status
 from fastapi.responses import FileResponse
 from pydantic import BaseModel
 
@@ -24,6 +24,8 @@ from app.api_process.schemas import (
     AcousticPreview,
     CalibrateHoverRequest,
     CallerReply,
+    CampaignListed,
+    CampaignPage,
     CampaignReply,
     CampaignSubmitted,
     CampaignText,
@@ -43,7 +45,7 @@ from app.api_process.schemas import (
     VideoReply,
     ViewReply,
 )
-from app.campaigns.spec import CalibrateHoverStep, Campaign, InitializeStep, parse_campaign
+from app.campaigns.spec import CalibrateHoverStep, Campaign, InitializeStep
 from app.config import AcousticConfig, ControlConfig, DriveConfig, VisionConfig
 from app.limits import GeneratorLimits, generator_settings
 from app.loop.modes import Mode, allowed
@@ -385,40 +387,64 @@ async def run_file(run_id: str, name: str, api: ApiDep, _: Observer) -> FileResp
 # --- campaigns -------------------------------------------------------------------------------
 
 
-def _campaign_reply(api: Api, record: dict[str, Any]) -> CampaignReply:
+def _now_running(api: Api, campaign_id: str) -> dict[str, Any]:
+    """The running campaign's current step and time since it started (nothing for another)."""
     active = api.link.status.get("campaign") or {}
-    running = record["id"] == active.get("id")
+    if campaign_id != active.get("id"):
+        return {}
     since_s = active.get("since_s")
-    return CampaignReply(
-        action=active.get("action") if running else None,
-        elapsed_s=time.time() - since_s if running and since_s is not None else None,
-        id=record["id"],
-        name=record["name"],
-        status=record["status"],
-        submitted_at=record["submitted_at"],
-        step=record["step"],
-        steps=record["steps"],
-        runs=_catalog(api).campaign_runs(record["id"]),
-        results=record["results"],
-    )
+    elapsed_s = time.time() - since_s if since_s is not None else None
+    return {"action": active.get("action"), "elapsed_s": elapsed_s}
 
 
-async def _queue(api: Api, campaign: Campaign, request: Request) -> CampaignSubmitted:
-    args = {
-        "name": campaign.name,
-        "spec": campaign.model_dump(mode="json"),
-        "steps": len(campaign.expanded()),
-    }
-    submitted = await ask(api, Op.CAMPAIGN_SUBMIT, args, request)
+def _campaign_reply(api: Api, record: dict[str, Any]) -> CampaignReply:
+    runs = _catalog(api).campaign_runs(record["id"])
+    return CampaignReply.model_validate(record | {"runs": runs} | _now_running(api, record["id"]))
+
+
+async def _queue(api: Api, campaign: dict[str, Any], request: Request) -> CampaignSubmitted:
+    """`campaign` as `Intake` read it: queued in the rig, which runs it when its turn comes."""
+    submitted = await ask(api, Op.CAMPAIGN_SUBMIT, campaign, request)
     return CampaignSubmitted(id=submitted["id"], status="queued")
 
 
-@router.post("/campaigns", status_code=status.HTTP_201_CREATED, responses={409: {}, 507: {}})
-async def submit_campaign(
-    campaign: Campaign, request: Request, api: ApiDep, _: Controller
+async def _read_and_queue(
+    api: Api, text: str, kind: Literal["toml", "json"], request: Request
 ) -> CampaignSubmitted:
-    """Queue a campaign (the campaign file's format); it runs when those before it are done."""
+    try:
+        campaign = await api.intake.campaign(text, kind)
+    except ValueError as error:
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(error)) from None
+    except RigError as error:
+        raise refusal(error) from None
     return await _queue(api, campaign, request)
+
+
+# The body of POST /campaigns is read by `Intake`, not by FastAPI on this event loop; its
+# schema is still the campaign's (`app.api_process.app` adds it to the components).
+CAMPAIGN_BODY = {
+    "requestBody": {
+        "required": True,
+        "content": {"application/json": {"schema": {"$ref": "#/components/schemas/Campaign"}}},
+    }
+}
+
+
+@router.post(
+    "/campaigns",
+    status_code=status.HTTP_201_CREATED,
+    responses={409: {}, 422: {}, 507: {}},
+    openapi_extra=CAMPAIGN_BODY,
+)
+async def submit_campaign(request: Request, api: ApiDep, _: Controller) -> CampaignSubmitted:
+    """Queue a campaign (the campaign file's format, `Campaign`); it runs when those before it
+    are done."""
+    try:
+        text = (await request.body()).decode()
+    except UnicodeDecodeError:
+        refused = "the body is not UTF-8"
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, refused) from None
+    return await _read_and_queue(api, text, "json", request)
 
 
 @router.delete("/campaigns")
@@ -435,16 +461,27 @@ async def submit_campaign_text(
     body: CampaignText, request: Request, api: ApiDep, _: Controller
 ) -> CampaignSubmitted:
     """Queue a campaign from a file's text (TOML or JSON), as the panel uploads it."""
-    try:
-        campaign = await asyncio.to_thread(parse_campaign, body.text, body.format)
-    except ValueError as error:
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(error)) from None
-    return await _queue(api, campaign, request)
+    return await _read_and_queue(api, body.text, body.format, request)
+
+
+CampaignStatus = Literal[
+    "queued", "running", "paused", "completed", "failed", "aborted", "interrupted"
+]
 
 
 @router.get("/campaigns")
-async def campaigns(api: ApiDep, _: Observer) -> list[CampaignReply]:
-    return [_campaign_reply(api, r) for r in _catalog(api).campaigns()]
+async def campaigns(
+    api: ApiDep,
+    _: Observer,
+    offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
+    limit: Annotated[int, Query(ge=1, le=200)] = 50,
+    statuses: Annotated[list[CampaignStatus] | None, Query(alias="status")] = None,
+) -> CampaignPage:
+    """Campaigns newest first, summed up (outcomes counted, runs counted), `limit` at a time
+    from `offset`; only those of the statuses given, if any (`?status=queued&status=running`)."""
+    total, page = await asyncio.to_thread(_catalog(api).campaign_page, offset, limit, statuses)
+    listed = [CampaignListed.model_validate(s | _now_running(api, s["id"])) for s in page]
+    return CampaignPage(total=total, offset=offset, limit=limit, campaigns=listed)
 
 
 @router.get("/campaigns/{campaign_id}")
@@ -494,4 +531,5 @@ async def calibrate_hover(
     hold = InitializeStep(action="initialize", target_mm=target)
     measure = CalibrateHoverStep.model_validate(body.model_dump(exclude={"target_mm"}))
     campaign = Campaign(name="calibrate hover", steps=[hold, measure])
-    return await _queue(api, campaign, request)
+    spec = {"name": campaign.name, "spec": campaign.model_dump(mode="json"), "steps": 2}
+    return await _queue(api, spec, request)

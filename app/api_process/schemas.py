@@ -6,6 +6,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field
 
+from app.campaigns.bounds import MAX_TEXT_CHARS
 from app.campaigns.spec import CalibrateHoverStep
 from app.protocol import InitializeArgs
 
@@ -69,7 +70,7 @@ class AcousticPreview(BaseModel):
 class CampaignText(BaseModel):
     """A campaign file's text, as uploaded or pasted."""
 
-    text: str = Field(max_length=1_000_000)
+    text: str = Field(max_length=MAX_TEXT_CHARS)
     format: Literal["toml", "json"] = "toml"
 
 
@@ -82,7 +83,7 @@ class StatusReply(BaseModel):
     status: str
 
 
-class CampaignReply(BaseModel):
+class CampaignSummary(BaseModel):
     id: str
     name: str
     status: str
@@ -91,6 +92,23 @@ class CampaignReply(BaseModel):
     steps: int
     action: str | None = None  # the running campaign's current step
     elapsed_s: float | None = None  # since the running campaign started
+
+
+class CampaignListed(CampaignSummary):
+    run_count: int
+    outcomes: dict[str, int]  # each step's outcome so far, counted ("done": 3, "failed": 1)
+
+
+class CampaignPage(BaseModel):
+    """Campaigns newest first, a page at a time: `GET /campaigns/{id}` has each one's results."""
+
+    total: int  # campaigns there are (of the statuses asked for)
+    offset: int
+    limit: int
+    campaigns: list[CampaignListed]
+
+
+class CampaignReply(CampaignSummary):
     runs: list[str]
     results: list[dict[str, Any]]
 

@@ -19,12 +19,14 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from app.campaigns.bounds import check_bounds
 from app.config import (
     BurstConfig,
     CarrierHz,
     FieldMt,
     GeneratorVpp,
     RateHz,
+    Text,
     problems,
 )
 
@@ -121,13 +123,13 @@ AnyStep = Annotated[
 
 class Sweep(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-    parameter: str
+    parameter: str = Field(max_length=64, pattern=r"^[a-z_]+$")  # a step's field
     values: list[Any] = Field(min_length=1, max_length=1_000)
 
 
 class Campaign(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-    name: str = "campaign"
+    name: Text = "campaign"
     steps: list[AnyStep] = Field(min_length=1, max_length=MAX_PLANNED_STEPS)
     repeats: Annotated[int, Field(ge=1, le=1_000)] = 1
     sweep: Sweep | None = None
@@ -149,13 +151,14 @@ class Campaign(BaseModel):
         return self
 
     def expanded(self) -> list[Planned]:
-        """The steps in the order they run, each with its sweep value and repeat number."""
+        """The steps in the order they run, each with its sweep value and repeat number (each
+        sweep value's steps validated once, however many repeats)."""
         values: list[Any] = [None] if self.sweep is None else self.sweep.values
-        planned = []
+        planned: list[Planned] = []
         for value in values:
+            steps = [self._with(step, value) for step in self.steps]
             for repeat in range(self.repeats):
-                for step in self.steps:
-                    planned.append(Planned(self._with(step, value), value, repeat))
+                planned.extend(Planned(step, value, repeat) for step in steps)
         return planned
 
     def _with(self, step: Step, value: Any) -> Step:
@@ -184,7 +187,9 @@ def load_campaign(path: Path) -> Campaign:
 def parse_campaign(
     text: str, kind: Literal["toml", "json"], source: str = "the campaign"
 ) -> Campaign:
-    """A campaign from a file's text; a ValueError naming `source` and every problem otherwise."""
+    """A campaign from a file's text; a ValueError naming `source` and every problem otherwise
+    (a bound of `app.campaigns.bounds` before anything is parsed)."""
+    check_bounds(text, kind, source)
     try:
         data = tomllib.loads(text) if kind == "toml" else json.loads(text)
     except (tomllib.TOMLDecodeError, json.JSONDecodeError) as error:

@@ -10,7 +10,7 @@ import json
 import secrets
 import sqlite3
 import threading
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
@@ -37,10 +37,17 @@ CREATE TABLE IF NOT EXISTS campaigns (
     steps INTEGER NOT NULL,
     results TEXT NOT NULL DEFAULT '[]'
 );
+CREATE INDEX IF NOT EXISTS runs_of_campaign ON runs (campaign_id);
 """
 
 
 INTERRUPTED = "the server stopped during the run"
+SUMMARY = """SELECT id, name, status, submitted_at, step, steps,
+    (SELECT count(*) FROM runs WHERE runs.campaign_id = campaigns.id) AS run_count,
+    (SELECT json_group_object(outcome, n) FROM (
+        SELECT json_extract(value, '$.outcome') AS outcome, count(*) AS n
+        FROM json_each(campaigns.results) GROUP BY outcome)) AS outcomes
+FROM campaigns"""
 
 
 def new_campaign_id() -> str:
@@ -145,6 +152,24 @@ class Catalog:
         with self._transaction() as db:
             rows = db.execute(query + " ORDER BY submitted_at", args).fetchall()
         return [_campaign(r) for r in rows]
+
+    def campaign_page(
+        self, offset: int, limit: int, statuses: Sequence[str] | None = None
+    ) -> tuple[int, list[dict[str, Any]]]:
+        """How many campaigns there are (of `statuses`), and `limit` of them from `offset`,
+        newest first, each summed up: no spec and no results, but its outcomes counted and
+        its runs counted, by SQLite (which lets go of the GIL while it works)."""
+        where, args = "", list(statuses or [])
+        if statuses:
+            where = f" WHERE status IN ({', '.join('?' * len(statuses))})"
+        with self._transaction() as db:
+            total = db.execute("SELECT count(*) FROM campaigns" + where, args).fetchone()[0]
+            rows = db.execute(SUMMARY + where + " ORDER BY submitted_at DESC, rowid DESC"
+                              " LIMIT ? OFFSET ?", [*args, limit, offset]).fetchall()  # fmt: skip
+        summaries = [dict(r) for r in rows]
+        for summary in summaries:
+            summary["outcomes"] = json.loads(summary["outcomes"] or "{}")
+        return total, summaries
 
     def campaign(self, campaign_id: str) -> dict[str, Any] | None:
         with self._transaction() as db:

@@ -188,7 +188,7 @@ def test_after_a_crash_queued_campaigns_wait_for_an_operator(tmp_path, port):
         with httpx.Client(base_url=f"http://127.0.0.1:{port}/api/v1", timeout=10) as api:
             time.sleep(2.0)  # the finding: within 2 s the second campaign was in ACOUSTIC
             state = api.get("/state").json()
-            statuses = {c["id"]: c["status"] for c in api.get("/campaigns").json()}
+            statuses = {c["id"]: c["status"] for c in api.get("/campaigns").json()["campaigns"]}
     finally:
         server.send_signal(signal.SIGTERM)
         server.wait(timeout=60)

@@ -135,7 +135,7 @@ def api(rig) -> Iterator[httpx.Client]:
     """The API as a script uses it, with a lock of its own; the rig is idle again afterwards."""
     with httpx.Client(base_url=f"{rig}/api/v1", timeout=15) as client:
         yield client
-        for record in client.get("/campaigns").json():
+        for record in client.get("/campaigns", params={"limit": 200}).json()["campaigns"]:
             if record["status"] in ("queued", "running", "paused"):
                 client.post(f"/campaigns/{record['id']}/abort")
         key = client.post("/lock", json={"force": True, "holder": "cleanup"}).json()["key"]

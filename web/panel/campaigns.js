@@ -9,6 +9,7 @@ import { notify, useStore } from "./store.js";
 import { call } from "./api.js";
 
 const ACTIVE = ["queued", "running", "paused"];
+const HISTORY_SHOWN = 20; // the newest finished campaigns; GET /campaigns pages through the rest
 
 function Submit({ can, onSubmitted }) {
   const [text, setText] = useState("");
@@ -40,17 +41,26 @@ function Submit({ can, onSubmitted }) {
   </form>`;
 }
 
-function outcomes(results) {
-  const counts = {};
-  for (const r of results) counts[r.outcome] = (counts[r.outcome] || 0) + 1;
+function outcomes(counts) {
   return Object.entries(counts).map(([k, v]) => `${v} ${k}`).join(", ") || "—";
+}
+
+// the queue (oldest first, as it runs) and the newest finished ones, a page of each
+async function fetchCampaigns() {
+  const active = ACTIVE.map((s) => `status=${s}`).join("&");
+  const finished = ["completed", "failed", "aborted", "interrupted"].map((s) => `status=${s}`).join("&");
+  const [queue, history] = await Promise.all([
+    call("GET", `/campaigns?${active}&limit=200`),
+    call("GET", `/campaigns?${finished}&limit=${HISTORY_SHOWN}`),
+  ]);
+  return { queue: queue.campaigns.reverse(), history: history.campaigns, finished: history.total };
 }
 
 export function CampaignsPage() {
   const [campaigns, setCampaigns] = useState(null);
   // queueing and steering campaigns is control: the lock holder's
   const controlling = useStore((s) => Boolean(s.server && s.server.lock && s.server.lock.yours));
-  const load = () => call("GET", "/campaigns").then(setCampaigns, (error) => notify(error.message));
+  const load = () => fetchCampaigns().then(setCampaigns, (error) => notify(error.message));
   useEffect(() => {
     load();
     const timer = setInterval(load, 1000);
@@ -66,8 +76,7 @@ export function CampaignsPage() {
     await act("DELETE", "/campaigns");
     load();
   };
-  const queue = (campaigns || []).filter((c) => ACTIVE.includes(c.status));
-  const history = (campaigns || []).filter((c) => !ACTIVE.includes(c.status));
+  const { queue, history, finished } = campaigns || { queue: [], history: [], finished: 0 };
   return html`<div class="campaigns">
     ${!controlling && html`<p class="readonly">read-only: take the lock to submit or steer campaigns</p>`}
     <${Submit} can=${controlling} onSubmitted=${load} />
@@ -85,14 +94,14 @@ export function CampaignsPage() {
           </td></tr>`)}</tbody></table>`
       : html`<p>Nothing queued.</p>`}
     </section>
-    <section><h2>History</h2>
+    <section><h2>History${finished > history.length ? ` (the newest ${history.length} of ${finished})` : ""}</h2>
       ${history.length ? html`<table data-testid="campaign-history">
         <thead><tr><th>campaign</th><th>name</th><th>submitted</th><th>status</th><th>steps</th><th>outcomes</th><th>runs</th></tr></thead>
         <tbody>${history.map((c) => html`<tr data-campaign=${c.id}>
           <td>${c.id}</td><td>${c.name}</td><td>${dateTime(c.submitted_at)}</td>
           <td class=${`status-${c.status}`}>${c.status}</td><td>${c.step} of ${c.steps}</td>
-          <td>${outcomes(c.results)}</td>
-          <td>${c.runs.map((r) => html`<a href=${`#/runs/${r}`}>${r}</a> `)}</td></tr>`)}</tbody></table>`
+          <td>${outcomes(c.outcomes)}</td>
+          <td>${c.run_count ? html`<a href="#/runs">${c.run_count}</a>` : "—"}</td></tr>`)}</tbody></table>`
       : html`<p>No finished campaigns.</p>`}
     </section>
   </div>`;

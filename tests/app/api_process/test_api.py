@@ -256,7 +256,7 @@ def test_the_hover_calibration_needs_a_swimmer_in_view_or_a_target(tmp_path):
         unseen = client.post("/api/v1/calibrate/hover", json={})
         assert unseen.status_code == 409
         assert "not in view" in unseen.json()["detail"]
-        assert client.get("/api/v1/campaigns").json() == []
+        assert client.get("/api/v1/campaigns").json()["campaigns"] == []
 
 
 def test_control_is_refused_while_a_campaign_runs_and_stop_aborts_it(client):

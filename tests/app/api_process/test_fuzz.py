@@ -1,7 +1,8 @@
 """Schema fuzzing (schemathesis, a fuzzer no one here wrote) of the OpenAPI spec against a live
 `helixlab serve` on the simulated rig, as a user starts it (supervised), with the operator lock
-held: no request may answer 5xx, and afterwards the server still answers, RESET still leaves
-FAULT, and the supervisor never stepped in. Bounded in examples."""
+held, then the audit's hostile campaign texts: no request may answer 5xx, and afterwards the
+server still answers, RESET still leaves FAULT, and the supervisor never stepped in. Bounded in
+examples."""
 
 import httpx
 import pytest
@@ -59,10 +60,25 @@ def test_no_request_makes_the_server_fail(live):
         fuzz()
 
 
+@pytest.mark.parametrize(
+    "text",
+    ["a" + ".a" * 6_000 + " = 1\n", "".join(f"[t{i}]\n" for i in range(40_000))],
+    ids=["12 KB of dotted keys", "40 000 tables"],
+)
+def test_hostile_campaign_texts_are_refused_by_the_served_server(live, text):
+    """Each stopped the heartbeat of a supervised server (the supervisor killed it); the trip
+    is looked for in the server's log by the test after this one."""
+    headers = {"X-Helixlab-Lock": lock_key(live)}
+    body = {"text": text, "format": "toml"}
+    reply = httpx.post(f"{live}/api/v1/campaigns/text", json=body, headers=headers, timeout=30)
+    assert reply.status_code == 422
+    assert len(reply.text) < 2_000
+
+
 def test_after_the_fuzzing_the_server_answers_and_reset_leaves_fault(served, live):
     with httpx.Client(base_url=f"{live}/api/v1", timeout=15) as api:
         headers = {"X-Helixlab-Lock": lock_key(live)}
-        for record in api.get("/campaigns").json():
+        for record in api.get("/campaigns", params={"limit": 200}).json()["campaigns"]:
             if record["status"] == "running":
                 api.post(f"/campaigns/{record['id']}/abort", headers=headers)
         assert api.post("/estop").json()["mode"] == "FAULT"

@@ -104,7 +104,7 @@ def test_campaigns_are_control_they_need_the_lock_and_the_queue_is_bounded(clien
     assert "full" in waiting[-1].json()["detail"]
     cleared = client.request("DELETE", "/api/v1/campaigns", headers=headers)
     assert cleared.json() == {"status": "cleared 20"}
-    statuses = [c["status"] for c in client.get("/api/v1/campaigns").json()]
+    statuses = [c["status"] for c in client.get("/api/v1/campaigns").json()["campaigns"]]
     assert statuses.count("aborted") == 20
     assert statuses.count("running") == 1  # the running one goes on until aborted
     assert client.post(f"/api/v1/campaigns/{first}/abort", headers=headers).status_code == 200
