@@ -42,6 +42,7 @@ def _points_per_minute(workers: int, hover_s: float) -> float:
             points(_design(hover_s, workers)),
             SweepStore(Path(directory)),
             scheduler=cluster.scheduler_address,
+            security=cluster.security,
         )
     if outcome.failed:
         raise AssertionError(f"{outcome.failed} points of the bench's sweep failed")

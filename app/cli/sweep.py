@@ -29,20 +29,38 @@ def register(commands: Any) -> None:
     p.add_argument("file", type=Path, help="the sweep, .toml or .json")
     p.add_argument("--out", type=Path, help="the results' directory (default: FILE.sweep)")
     p.add_argument("--workers", type=int, default=2, help="local workers, one core each (2)")
-    p.add_argument("--scheduler", help="an existing Dask cluster's scheduler, tcp://HOST:PORT")
+    p.add_argument("--scheduler", help="an existing Dask cluster's scheduler, tls://HOST:PORT")
+    for name, (_, what) in TLS_FILES.items():
+        p.add_argument(f"--{name}", type=Path, help=f"{what} (default: Dask's configuration)")
     p.add_argument(
         "--dashboard",
-        default="127.0.0.1:8787",
-        help="the local cluster's dashboard address ('none': no dashboard)",
+        metavar="ADDRESS",
+        help="serve the local cluster's dashboard there, e.g. 127.0.0.1:8787 (it has no login: "
+        "anyone on this machine can read it; default: none)",
     )
     p.set_defaults(handler=run)
 
 
+TLS_FILES = {  # flag: (Dask's Security field, what it is)
+    "tls-ca-file": ("tls_ca_file", "with --scheduler: the cluster's certificate authority"),
+    "tls-cert": ("tls_client_cert", "with --scheduler: this client's certificate"),
+    "tls-key": ("tls_client_key", "with --scheduler: this client's key"),
+}
+
+
 def run(args: argparse.Namespace) -> int:
+    from distributed.security import Security
+
     from app.sweep.cluster import Progress, run_sweep  # Dask: only for this command
 
     if args.workers < 1:
         raise ValueError(f"--workers must be at least 1, got {args.workers}")
+    given = {
+        TLS_FILES[n][0]: str(v) for n in TLS_FILES if (v := getattr(args, n.replace("-", "_")))
+    }
+    if given and args.scheduler is None:
+        raise ValueError("--tls-ca-file, --tls-cert and --tls-key are for --scheduler")
+    security = Security(require_encryption=True, **given) if given else None
     spec = load_sweep(args.file)
     design = points(spec)
     out = args.out or args.file.with_suffix(".sweep")
@@ -62,8 +80,9 @@ def run(args: argparse.Namespace) -> int:
             design,
             store,
             scheduler=args.scheduler,
+            security=security,
             workers=args.workers,
-            dashboard=None if args.dashboard.lower() == "none" else args.dashboard,
+            dashboard=args.dashboard,
             progress=progress,
         )
     finally:

@@ -2,6 +2,12 @@
 an existing cluster given its scheduler's address (its workers must have helixlab installed;
 the points travel as plain data, the rows come back, files are written here only).
 
+Every connection of a local cluster is TLS with credentials made for the run: no other user
+of this machine can reach its scheduler, nanny or workers, let alone run code there (the audit
+did, as `nobody`, when they took plain TCP). An existing cluster is reached with the security
+given (`--tls-*`) or Dask's own configuration (`distributed.comm.tls`). Dask's dashboard, which
+has no login, is served only when asked for.
+
 Each point is one task, keyed by its id, so a cluster shared by two sweeps runs a point once.
 A worker that dies takes its running points back to the scheduler, which runs them elsewhere
 (Dask gives up on a point after `distributed.scheduler.allowed-failures` deaths, and that is
@@ -15,7 +21,9 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import dask
 from dask.distributed import Client, LocalCluster, as_completed
+from distributed.security import Security
 
 from app.sweep.design import Point
 from app.sweep.point import PointResult, failed, run_point
@@ -56,12 +64,14 @@ def run_sweep(
     store: SweepStore,
     *,
     scheduler: str | None = None,
+    security: Security | None = None,
     workers: int = 2,
-    dashboard: str | None = "127.0.0.1:8787",
+    dashboard: str | None = None,
     progress: Callable[[Progress], None] | None = None,
 ) -> SweepOutcome:
-    """Run the design's unfinished points; `dashboard`: where the local cluster serves its
-    dashboard (None: none; ignored with `scheduler`)."""
+    """Run the design's unfinished points, on the cluster of `scheduler` (reached with
+    `security`; None: Dask's configuration) or a local one of `workers`; `dashboard`: where
+    the local cluster serves Dask's dashboard (None: nowhere)."""
     finished = store.finished()
     results = {p.point_id: finished[p.point_id] for p in design if p.point_id in finished}
     todo = list({p.point_id: p for p in design if p.point_id not in results}.values())
@@ -72,7 +82,7 @@ def run_sweep(
     started = time.perf_counter()
     failures = 0
     with contextlib.ExitStack() as stack:
-        client = _connect(stack, scheduler, workers, dashboard)
+        client = _connect(stack, scheduler, security, workers, dashboard)
         link = client.dashboard_link if (scheduler is not None or dashboard) else None
         by_key = {f"helixlab-point-{p.point_id}": p for p in todo}
         futures = [client.submit(run_point, p, key=key, pure=False) for key, p in by_key.items()]
@@ -96,27 +106,34 @@ def run_sweep(
 def _connect(
     stack: contextlib.ExitStack[bool | None],
     scheduler: str | None,
+    security: Security | None,
     workers: int,
     dashboard: str | None,
 ) -> Client:
     if scheduler is not None:
-        client: Client = stack.enter_context(Client(scheduler))
+        client: Client = stack.enter_context(Client(scheduler, security=security))
     else:
         client = stack.enter_context(Client(stack.enter_context(local_cluster(workers, dashboard))))
     return client
 
 
 def local_cluster(workers: int, dashboard: str | None = None) -> LocalCluster:
-    """Workers of one thread each (a point is one core's work), every port on 127.0.0.1.
-    Without a dashboard the scheduler still serves its health routes: on a free port."""
-    return LocalCluster(
-        n_workers=workers,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=dashboard or "127.0.0.1:0",
-        scheduler_kwargs={"dashboard": dashboard is not None},
-    )
+    """Workers of one thread each (a point is one core's work), every port on 127.0.0.1, every
+    connection TLS with a certificate authority made now and held in memory (a client needs
+    `cluster.security`). Without a dashboard the scheduler's HTTP server, which it always
+    has, serves its health route only (on a free port), not its pages of the cluster."""
+    routes = None if dashboard else ["distributed.http.health"]
+    with dask.config.set({"distributed.scheduler.http.routes": routes} if routes else {}):
+        return LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            protocol="tls",
+            security=Security.temporary(),
+            dashboard_address=dashboard or "127.0.0.1:0",
+            scheduler_kwargs={"dashboard": dashboard is not None},
+        )
 
 
 def _reporter(

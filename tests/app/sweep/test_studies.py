@@ -18,9 +18,7 @@ CAMPAIGNS = Path(__file__).resolve().parents[3] / "campaigns"
 def sweep(name, tmp_path, capsys):
     out = ARTIFACTS / "sweeps" / name
     shutil.rmtree(out, ignore_errors=True)
-    code = main(
-        ["sweep", str(CAMPAIGNS / f"{name}.toml"), "--out", str(out), "--dashboard", "none"]
-    )
+    code = main(["sweep", str(CAMPAIGNS / f"{name}.toml"), "--out", str(out)])
     summary = json.loads(capsys.readouterr().out)
     assert code == 0, summary["errors"]
     assert summary["failed"] == 0

@@ -1,8 +1,10 @@
-"""Sweeps on real Dask clusters (LocalCluster on 127.0.0.1, no dashboard unless asked): the
-same table on 1 worker and on an existing cluster of 2, a failed point recorded without
-stopping the others, a restarted sweep running only what is not finished, and a killed
-worker's points run again."""
+"""Sweeps on real Dask clusters (LocalCluster on 127.0.0.1, TLS with the run's own credentials,
+no dashboard unless asked): nobody without the credentials can submit a task; the same table
+on 1 worker and on an existing cluster of 2, a failed point recorded without stopping the
+others, a restarted sweep running only what is not finished, and a killed worker's points run
+again."""
 
+import asyncio
 import json
 import logging
 import os
@@ -11,6 +13,10 @@ import signal
 import httpx
 import psutil
 import pytest
+from dask.distributed import Client
+from distributed.comm.core import CommClosedError
+from distributed.core import rpc
+from distributed.security import Security
 
 from app.sweep.cluster import local_cluster, run_sweep
 from app.sweep.design import SweepSpec, points
@@ -64,7 +70,7 @@ def test_two_workers_make_the_table_one_worker_makes(small, one_worker, tmp_path
     assert all(r["frames"] > 0 for r in good)
     two = SweepStore(tmp_path / "two")
     with local_cluster(2) as cluster:  # an existing cluster, reached by its scheduler's address
-        run_sweep(small, two, scheduler=cluster.scheduler_address)
+        run_sweep(small, two, scheduler=cluster.scheduler_address, security=cluster.security)
     assert read_table(two.parquet_path) == rows
     assert two.csv_path.read_text() == store.csv_path.read_text()
 
@@ -180,3 +186,39 @@ def test_a_sweep_that_asks_for_reports_gets_each_points_campaign_report(tmp_path
     assert len(json.loads((run / "report.json").read_text())["acoustic_windows"]) == 1
     assert len(summary["points"]) == 1  # the window, paired with the acoustic step
     assert store.finished()[point.point_id].rows == result.rows
+
+
+async def _identity(address: str, security: Security) -> object:
+    server = rpc(address, connection_args=security.get_connection_args("client"), timeout=5)
+    try:
+        return await server.identity()
+    finally:
+        await server.close_rpc()
+
+
+def test_without_the_clusters_credentials_no_client_can_submit_a_task():
+    """The audit's uid `nobody` ran code as root in the scheduler and both workers over plain
+    TCP; a client with TLS but its own certificate authority is no better off."""
+    with local_cluster(1) as cluster:
+        scheduler = cluster.scheduler_address
+        assert scheduler.startswith("tls://127.0.0.1:")
+        with Client(cluster) as ours:  # the sweep's own client, with the credentials
+            assert ours.submit(sum, [1, 2], pure=False).result(timeout=30) == 3
+            listeners = [*ours.scheduler_info()["workers"]]
+            listeners += [w["nanny"] for w in ours.scheduler_info()["workers"].values()]
+        strangers = [
+            (scheduler.replace("tls://", "tcp://"), Security()),
+            (scheduler, Security.temporary()),
+        ]
+        for address, security in strangers:
+            with pytest.raises((CommClosedError, OSError)):
+                Client(address, security=security, timeout="5s")
+        for address in [scheduler, *listeners]:
+            plain = address.replace("tls://", "tcp://")
+            with pytest.raises((CommClosedError, OSError)):
+                asyncio.run(_identity(plain, Security()))
+            with pytest.raises((CommClosedError, OSError)):
+                asyncio.run(_identity(address, Security.temporary()))
+        dashboard = cluster.dashboard_link.rsplit("/", 1)[0]
+        assert httpx.get(f"{dashboard}/health", timeout=5).status_code == 200
+        assert httpx.get(f"{dashboard}/json/identity.json", timeout=5).status_code == 404
