@@ -49,9 +49,7 @@ TLS_FILES = {  # flag: (Dask's Security field, what it is)
 
 
 def run(args: argparse.Namespace) -> int:
-    from distributed.security import Security
-
-    from app.sweep.cluster import Progress, run_sweep  # Dask: only for this command
+    from app.sweep.cluster import Progress, client_security, run_sweep  # Dask: only here
 
     if args.workers < 1:
         raise ValueError(f"--workers must be at least 1, got {args.workers}")
@@ -60,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     }
     if given and args.scheduler is None:
         raise ValueError("--tls-ca-file, --tls-cert and --tls-key are for --scheduler")
-    security = Security(require_encryption=True, **given) if given else None
+    security = client_security(**given) if given else None
     spec = load_sweep(args.file)
     design = points(spec)
     out = args.out or args.file.with_suffix(".sweep")

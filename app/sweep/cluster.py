@@ -117,6 +117,12 @@ def _connect(
     return client
 
 
+def client_security(**files: str) -> Security:
+    """TLS to an existing cluster with the files given (Security's tls_ca_file, tls_client_cert,
+    tls_client_key), the rest from Dask's configuration; never in the clear."""
+    return Security(require_encryption=True, **files)
+
+
 def local_cluster(workers: int, dashboard: str | None = None) -> LocalCluster:
     """Workers of one thread each (a point is one core's work), every port on 127.0.0.1, every
     connection TLS with a certificate authority made now and held in memory (a client needs
