@@ -8,28 +8,33 @@ uses the twin's physics. None of that belongs in the API's process, nor near the
 from __future__ import annotations
 
 import asyncio
-import json
+import errno
 import sys
 from pathlib import Path
 from typing import Any
 
 from app.protocol import ErrorKind, RigError
+from app.records.strict_json import load_object
 
 MAX_JOBS = 8  # reports waiting or being made; more callers are refused until they are done
 JOB_TIMEOUT_S = 600.0
 
 
+REPORT_KEYS = {"run_id", "frames", "acoustic_windows", "not_computed", "files"}
+
+
 def cached(directory: Path) -> dict[str, Any] | None:
-    """The report kept in the run's directory, if it is whole and not older than its table."""
+    """The report kept in the run's directory, if it is one (an object with a report's keys,
+    every number finite) and not older than its table; otherwise it is made again."""
     made = directory / "report" / "report.json"
     table = directory / "telemetry.csv"
     try:
         if table.exists() and made.stat().st_mtime < table.stat().st_mtime:
             return None
-        report = json.loads(made.read_text())
-    except (OSError, ValueError):
+    except OSError:
         return None
-    return report if isinstance(report, dict) else None
+    report = load_object(made)
+    return report if report is not None and set(report) >= REPORT_KEYS else None
 
 
 class Reports:
@@ -65,8 +70,12 @@ class Reports:
                 await process.wait()
                 raise RuntimeError(f"the report took over {JOB_TIMEOUT_S:g} s") from None
             said = errors.decode(errors="replace").strip()
+            reason = said.splitlines()[-1][:500] if said else "the run gives no report"
+            reason = reason.replace(str(directory), f"run {directory.name}")  # no path said
             if process.returncode == 2:
-                raise ValueError(said.splitlines()[-1] if said else "the run gives no report")
+                raise ValueError(reason)
+            if process.returncode == 3:
+                raise OSError(errno.ENOSPC, reason)
             if process.returncode != 0:
                 raise RuntimeError(f"the report failed ({process.returncode}): {said[-500:]}")
             report = cached(directory)

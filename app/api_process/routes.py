@@ -8,7 +8,6 @@ that says it (`STATUS_OF`).
 from __future__ import annotations
 
 import asyncio
-import json
 import os
 import time
 from pathlib import Path
@@ -51,6 +50,7 @@ from app.limits import GeneratorLimits, generator_settings
 from app.loop.modes import Mode, allowed
 from app.protocol import ErrorKind, Op, RigError
 from app.records.catalog import Catalog
+from app.records.strict_json import load_object
 
 COMMAND_TIMEOUT_S = 10.0
 ESTOP_TIMEOUT_S = 3.0  # the rig answers within 1 s, acknowledged by the engine or not
@@ -343,10 +343,7 @@ async def runs(api: ApiDep, _: Observer) -> list[RunReply]:
 async def run(run_id: str, api: ApiDep, _: Observer) -> RunReply:
     record, directory = _run_directory(api, run_id)
     files = sorted(str(p.relative_to(directory)) for p in directory.rglob("*") if p.is_file())
-    try:
-        header = json.loads((directory / "run.json").read_text())
-    except (OSError, json.JSONDecodeError):
-        header = None
+    header = load_object(directory / "run.json")
     fields = {k: v for k, v in record.items() if k != "directory"}
     return RunReply(**fields, files=files, header=header)
 
@@ -365,22 +362,27 @@ async def run_report(run_id: str, api: ApiDep, _: Observer) -> dict[str, Any]:
         raise HTTPException(status.HTTP_409_CONFLICT, str(error)) from None
     except RigError as error:
         raise refusal(error) from None
-    except OSError as error:
-        raise HTTPException(
-            status.HTTP_507_INSUFFICIENT_STORAGE, f"the report cannot be written: {error}"
-        ) from None
+    except OSError as error:  # the disk is full: said by `python -m app.report`
+        raise HTTPException(status.HTTP_507_INSUFFICIENT_STORAGE, error.strerror) from None
     return report | {"html": f"{router.prefix}/runs/{run_id}/files/report/report.html"}
+
+
+MAX_FILE_NAME_CHARS = 255
 
 
 @router.get("/runs/{run_id}/files/{name:path}")
 async def run_file(run_id: str, name: str, api: ApiDep, _: Observer) -> FileResponse:
     root = _run_directory(api, run_id)[1].resolve()
+    missing = HTTPException(status.HTTP_404_NOT_FOUND, f"run {run_id} has no such file")
+    if len(name) > MAX_FILE_NAME_CHARS:
+        raise missing
     try:
         path = (root / name).resolve()
-    except (ValueError, OSError):  # a NUL in the name, a name too long
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"run {run_id} has no such file") from None
-    if not path.is_relative_to(root) or not path.is_file():
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"run {run_id} has no file {name!r}")
+        found = path.is_relative_to(root) and path.is_file()
+    except (ValueError, OSError):  # a NUL in the name, a part too long
+        raise missing from None
+    if not found:
+        raise missing
     return FileResponse(path)
 
 

@@ -298,7 +298,9 @@ def _video_writer(path: Path, video: VideoSettings, width: int, height: int) -> 
         fourcc = cv2.VideoWriter.fourcc(*"FFV1")
         writer = cv2.VideoWriter(str(path), fourcc, video.fps, (width, height), False)
     if not writer.isOpened():
-        raise OSError(f"cannot open a {video.codec} video at {path}")
+        raise OSError(
+            f"cannot open a {video.codec} video at {path.parent.parent.name}/video/{path.name}"
+        )
     return writer
 
 

@@ -52,7 +52,7 @@ def analyse(table: RunTable) -> dict[str, Any]:
     missing: list[str] = []
     period_s = table.frame_period_s
     report: dict[str, Any] = {
-        "source": str(table.source),
+        "source": table.source.name,  # the run's directory or the table's file: no path
         "kind": table.kind,
         "run_id": table.header.get("id"),
         "outcome": table.header.get("outcome"),

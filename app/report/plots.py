@@ -20,8 +20,26 @@ from app.report.analysis import segments
 from app.report.table import AXES, RunTable
 from app.report.velocity import smoothed_velocity
 
+PLOTTED_POINTS = 20_000  # per line: more than a figure's pixels, whatever the run's length
 SHADES = {"INITIALIZE": "#dbeafe", "START": "#dcfce7", "ACOUSTIC": "#fed7aa", "FAULT": "#fecaca"}
 DPI = 110
+
+
+def _envelope(time_s: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`values` against `time_s` in at most PLOTTED_POINTS points: each stretch of frames as
+    its least and greatest value, so a long run's plot keeps its band (a plain stride would
+    alias the helix's wobble into slow waves) in a bounded memory."""
+    every = -(-len(values) // (PLOTTED_POINTS // 2))
+    if every <= 1:
+        return time_s, values
+    whole = len(values) // every * every
+    stretches = values[:whole].reshape(-1, every)
+    lows, highs = np.fmin.reduce(stretches, axis=1), np.fmax.reduce(stretches, axis=1)
+    return np.repeat(time_s[:whole:every], 2), np.column_stack([lows, highs]).ravel()
+
+
+def _line(ax: Axes, time_s: np.ndarray, values: np.ndarray, *style: str, **options: Any) -> None:
+    ax.plot(*_envelope(time_s, values), *style, **options)
 
 
 def _shade_modes(ax: Axes, table: RunTable, only: tuple[str, ...] = tuple(SHADES)) -> None:
@@ -40,10 +58,10 @@ def positions(table: RunTable) -> Figure:
     figure, axes = plt.subplots(3, 1, sharex=True, figsize=(9, 6.5))
     for k, (ax, name) in enumerate(zip(axes, AXES, strict=True)):
         _shade_modes(ax, table)
-        ax.plot(table.time_s, table.position_mm[:, k], lw=1, color="#1f2937", label="estimate")
+        _line(ax, table.time_s, table.position_mm[:, k], lw=1, color="#1f2937", label="estimate")
         if table.target_mm is not None:
-            ax.plot(
-                table.time_s, table.target_mm[:, k], "--", lw=1, color="#dc2626", label="target"
+            _line(
+                ax, table.time_s, table.target_mm[:, k], "--", lw=1, color="#dc2626", label="target"
             )
         ax.set_ylabel(f"{name} (mm)")
     axes[0].legend(loc="upper left", fontsize=7, ncol=6)
@@ -54,8 +72,10 @@ def positions(table: RunTable) -> Figure:
 
 def trajectory(table: RunTable) -> Figure:
     figure, axes = plt.subplots(1, 2, sharey=True, figsize=(8, 6))
+    every = -(-len(table) // PLOTTED_POINTS)  # a path, not a time series: a stride will do
+    path = table.position_mm[::every]
     for ax, k, name in ((axes[0], 1, "y"), (axes[1], 2, "z")):
-        ax.plot(table.position_mm[:, k], table.position_mm[:, 0], lw=0.8, color="#1f2937")
+        ax.plot(path[:, k], path[:, 0], lw=0.8, color="#1f2937")
         ax.set_xlabel(f"{name} (mm)")
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_title(f"x–{name}")
@@ -71,7 +91,7 @@ def velocity(table: RunTable, report: dict[str, Any]) -> Figure:
         0.0 if table.frequency_hz is None else float(np.nanmedian(np.abs(table.frequency_hz)))
     )
     trace = smoothed_velocity(table.time_s, table.position_mm[:, 0], rotation)
-    ax.plot(table.time_s, trace * 1e3, lw=1, color="#1f2937", label="smoothed")
+    _line(ax, table.time_s, trace * 1e3, lw=1, color="#1f2937", label="smoothed")
     for window in report.get("acoustic_windows", []):
         for phase, colour in (("before", "#2563eb"), ("during", "#ea580c"), ("after", "#2563eb")):
             fit = window[phase]
@@ -91,7 +111,7 @@ def error(table: RunTable) -> Figure:
     _shade_modes(ax, table)
     assert table.error_mm is not None
     for k, name in enumerate(AXES):
-        ax.plot(table.time_s, table.error_mm[:, k], lw=1, label=f"e_{name}")
+        _line(ax, table.time_s, table.error_mm[:, k], lw=1, label=f"e_{name}")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("position − target (mm)")
     ax.set_title("Position error")
@@ -108,7 +128,7 @@ def field(table: RunTable) -> Figure:
         (axes[1], table.field_mt, "B0 (mT)"),
     ):
         _shade_modes(ax, table)
-        ax.plot(table.time_s, values, lw=1, color="#1f2937")
+        _line(ax, table.time_s, values, lw=1, color="#1f2937")
         ax.set_ylabel(label)
     axes[-1].set_xlabel("time (s)")
     figure.suptitle("The drive field")

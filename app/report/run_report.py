@@ -58,8 +58,11 @@ def _replace(path: Path, text: str) -> None:
     """`path` holds `text` whole or keeps what it held: a report cut short (a full disk, a
     kill) never leaves half a page to be served."""
     temporary = path.with_name(path.name + ".tmp")
-    temporary.write_text(text)
-    os.replace(temporary, path)
+    try:
+        temporary.write_text(text)
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)
 
 
 def _sections(report: dict[str, Any]) -> list[str]:
