@@ -21,6 +21,7 @@ NonNegativeInt = Annotated[int, Field(ge=0)]
 
 
 Text = Annotated[str, Field(max_length=200)]  # a name, a note: whatever a person types
+PositionMm = Annotated[float, Field(ge=-1_000, le=1_000)]  # a target's coordinate: a rig < 2 m
 
 
 class Model(BaseModel):

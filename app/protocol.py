@@ -66,7 +66,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
-from app.config import AcousticConfig, ControlConfig, DriveConfig, VisionConfig
+from app.config import AcousticConfig, ControlConfig, DriveConfig, PositionMm, VisionConfig
 
 PROTOCOL_VERSION = 1
 MAX_MESSAGE_BYTES = 16 * 2**20  # a campaign of 10 000 steps is a few MB
@@ -112,7 +112,7 @@ class Args(BaseModel):
 
 
 class InitializeArgs(Args):
-    target_mm: tuple[float, float, float]  # also checked against the channel and the view
+    target_mm: tuple[PositionMm, PositionMm, PositionMm]  # then the channel and the view
     threshold_mm: float = Field(0.1, gt=0, le=10)
     timeout_s: float = Field(60.0, gt=0, le=3_600)
 
@@ -148,6 +148,9 @@ class CampaignSubmitArgs(Args):
     name: str = Field(max_length=1_000)
     spec: dict[str, Any]  # the campaign as validated by the API; validated again when it starts
     steps: int = Field(ge=0, le=10_000)
+    # every target its INITIALIZE steps steer to (as expanded), checked against the channel
+    # and the view when it is queued
+    targets_mm: list[tuple[float, float, float]] = Field(default_factory=list, max_length=10_000)
 
 
 class CampaignArgs(Args):

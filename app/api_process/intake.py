@@ -16,7 +16,7 @@ import resource
 from multiprocessing.pool import Pool
 from typing import Any, Literal
 
-from app.campaigns.spec import parse_campaign
+from app.campaigns.spec import Campaign, parse_campaign
 from app.protocol import ErrorKind, RigError
 
 TIMEOUT_S = 10.0
@@ -28,12 +28,18 @@ _CONTEXT.set_forkserver_preload(["app.campaigns.spec"])
 
 
 def read_campaign(text: str, kind: Literal["toml", "json"]) -> dict[str, Any]:
-    """In the worker: the campaign as the rig queues it (its name, spec and planned steps)."""
-    campaign = parse_campaign(text, kind)
+    """In the worker: the campaign as the rig queues it."""
+    return queued(parse_campaign(text, kind))
+
+
+def queued(campaign: Campaign) -> dict[str, Any]:
+    """A campaign as the rig queues it (`CampaignSubmitArgs`): its name, spec, planned steps
+    and the targets it steers to."""
     return {
         "name": campaign.name,
         "spec": campaign.model_dump(mode="json"),
         "steps": len(campaign.expanded()),
+        "targets_mm": campaign.targets_mm(),
     }
 
 

@@ -19,6 +19,7 @@ from pydantic import BaseModel
 
 from app.api_process.access import LOCK_COOKIE, Caller, api_of, holds_lock, lock_key, role
 from app.api_process.context import Api
+from app.api_process.intake import queued
 from app.api_process.schemas import (
     AcousticPreview,
     CalibrateHoverRequest,
@@ -533,5 +534,4 @@ async def calibrate_hover(
     hold = InitializeStep(action="initialize", target_mm=target)
     measure = CalibrateHoverStep.model_validate(body.model_dump(exclude={"target_mm"}))
     campaign = Campaign(name="calibrate hover", steps=[hold, measure])
-    spec = {"name": campaign.name, "spec": campaign.model_dump(mode="json"), "steps": 2}
-    return await _queue(api, spec, request)
+    return await _queue(api, queued(campaign), request)

@@ -8,6 +8,7 @@ from pydantic import BaseModel, Field
 
 from app.campaigns.bounds import MAX_TEXT_CHARS
 from app.campaigns.spec import CalibrateHoverStep
+from app.config import PositionMm
 from app.protocol import InitializeArgs
 
 
@@ -29,7 +30,7 @@ class CalibrateHoverRequest(CalibrateHoverStep):
 
     action: Literal["calibrate_hover"] = "calibrate_hover"
     # None: where the swimmer is seen now; also checked against the channel and the view
-    target_mm: tuple[float, float, float] | None = None
+    target_mm: tuple[PositionMm, PositionMm, PositionMm] | None = None
 
 
 class LockRequest(BaseModel):

@@ -17,7 +17,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    model_validator,
+)
 
 from app.campaigns.bounds import check_bounds
 from app.config import (
@@ -25,6 +32,7 @@ from app.config import (
     CarrierHz,
     FieldMt,
     GeneratorVpp,
+    PositionMm,
     RateHz,
     Text,
     problems,
@@ -33,6 +41,15 @@ from app.config import (
 MAX_PLANNED_STEPS = 10_000  # steps × repeats × sweep values
 DurationS = Annotated[float, Field(ge=0, le=86_400)]  # a step lasts a day at most
 TimeoutS = Annotated[float, Field(gt=0, le=3_600)]
+MeasuredRateHz = Annotated[float, Field(gt=0, le=500)]  # a rate a calibration measures at
+
+
+def _distinct_rates(rates_hz: list[float]) -> list[float]:
+    """A fit of v(f) needs two rates at least: [0, 0] failed deep in the fit ("SVD did not
+    converge")."""
+    if len(set(rates_hz)) == 1:
+        raise ValueError("give two different rates at least, or none (the default rates)")
+    return rates_hz
 
 
 class Step(BaseModel):
@@ -41,7 +58,7 @@ class Step(BaseModel):
 
 class InitializeStep(Step):
     action: Literal["initialize"]
-    target_mm: tuple[float, float, float]
+    target_mm: tuple[PositionMm, PositionMm, PositionMm]  # then the channel and the view
     threshold_mm: Annotated[float, Field(gt=0, le=10)] = 0.1
     timeout_s: TimeoutS = 60.0
 
@@ -74,10 +91,13 @@ class CalibrateHoverStep(Step):
     back: the proposal (in the step's detail) is for an operator to accept."""
 
     action: Literal["calibrate_hover"]
-    rates_hz: list[RateHz] = Field(default_factory=list, max_length=20)  # []: hover ± 20 %
+    rates_hz: Annotated[
+        list[MeasuredRateHz], Field(max_length=20), AfterValidator(_distinct_rates)
+    ] = []  # []: hover ± 20 %
     settle_s: DurationS = 1.0
     measure_s: DurationS = 2.0
-    speed_mm_s: Annotated[float, Field(gt=0, le=10)] = 0.2
+    # f_down and f_up are f_hover ∓ this speed's worth: 1e-300 made all three the same rate
+    speed_mm_s: Annotated[float, Field(ge=0.01, le=10)] = 0.2
 
 
 class CheckCoilsStep(Step):
@@ -90,10 +110,13 @@ class CheckCoilsStep(Step):
     # None: the field at which the configured constants put step-out at 8 Hz, a rate at which
     # the swimmer stays in view long enough to be measured (never above the presets' field)
     field_mt: FieldMt | None = None
-    rates_hz: list[RateHz] = Field(default_factory=list, max_length=20)  # []: 0.4–1.6 × predicted
+    rates_hz: list[MeasuredRateHz] = Field(
+        default_factory=list, max_length=20
+    )  # []: 0.4–1.6 × predicted
     settle_s: DurationS = 0.3
     measure_s: DurationS = 0.7
-    resolution_hz: Annotated[float, Field(gt=0, le=50)] = 0.25
+    # the step-out search stops at this: 1e-300 said "done" with an uncertainty of 0
+    resolution_hz: Annotated[float, Field(ge=0.01, le=50)] = 0.25
     recentre_mm: Annotated[float, Field(gt=0, le=100)] = 2.5
 
 
@@ -160,6 +183,12 @@ class Campaign(BaseModel):
             for repeat in range(self.repeats):
                 planned.extend(Planned(step, value, repeat) for step in steps)
         return planned
+
+    def targets_mm(self) -> list[tuple[float, float, float]]:
+        """Every target its INITIALIZE steps steer to, each once, as the steps are run."""
+        steps = (planned.step for planned in self.expanded())
+        found = (s.target_mm for s in steps if isinstance(s, InitializeStep))
+        return list(dict.fromkeys(found))
 
     def _with(self, step: Step, value: Any) -> Step:
         if self.sweep is None or self.sweep.parameter not in type(step).model_fields:

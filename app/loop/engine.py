@@ -51,6 +51,7 @@ from app.loop.modes import Mode, TransitionRefusedError, next_mode
 from app.loop.telemetry import Event, Message, Snapshot, Vector
 from app.loop.tracking import Tracker
 from app.loop.vision import Estimate, VisionSettings, estimate
+from app.loop.workspace import check_target
 from app.rig import Rig, field_synthesis, vision_settings
 from drivers.base import Frame, GeneratorSettings, InstrumentError
 
@@ -309,7 +310,7 @@ class Engine:
             return self.mode
         target = next_mode(self.mode, TRANSITION_OF[type(command)])
         if isinstance(command, Initialize):
-            self._check_target(command.target.at(self.time_s))
+            check_target(self._config, command.target.at(self.time_s))
             threshold = command.threshold_mm
             if threshold is None:
                 threshold = self._config.control.threshold_mm
@@ -324,23 +325,6 @@ class Engine:
         reason = command.reason if isinstance(command, Stop) else type(command).__name__.lower()
         self._transition(target, reason)
         return self.mode
-
-    def _check_target(self, target_mm: Vector) -> None:
-        """A target must be inside the channel and in the camera's view."""
-        c = self._config
-        x_mm, y_mm, z_mm = target_mm
-        radius_mm = 0.5 * c.channel.diameter_mm
-        if math.hypot(y_mm, z_mm) >= radius_mm:
-            raise ValueError(
-                f"target ({y_mm:.3g}, {z_mm:.3g}) mm is not inside the {2 * radius_mm:.3g} mm "
-                "channel"
-            )
-        low_mm = c.camera.x_origin_mm
-        high_mm = low_mm + c.camera.roi_xy[2] * c.camera.mm_per_px
-        if not low_mm < x_mm < high_mm:
-            raise ValueError(
-                f"target x {x_mm:.4g} mm is outside the view, {low_mm:.4g}–{high_mm:.4g} mm"
-            )
 
     def _configure(self, command: Configure) -> None:
         """Check every new setting against the limits first, and prove new vision settings on

@@ -31,6 +31,7 @@ from app.loop.commands import (
 )
 from app.loop.control import FixedTarget
 from app.loop.modes import TransitionRefusedError
+from app.loop.workspace import check_target
 from app.protocol import (
     ARGS,
     CONTROL_OPS,
@@ -189,7 +190,9 @@ class Requests:
     # --- the ops ------------------------------------------------------------------------------
 
     def _initialize(self, session: Session, request_id: Any, op: Op, args: InitializeArgs) -> None:
+        """INITIALIZE reaching its target opens a recorded run: refused when none can be."""
         self._no_campaign()
+        self._writable()
         command = Initialize(FixedTarget(args.target_mm), args.threshold_mm, args.timeout_s)
         self._engine(session, request_id, command)
 
@@ -282,6 +285,13 @@ class Requests:
         self, session: Session, request_id: Any, op: Op, args: CampaignSubmitArgs
     ) -> None:
         self._writable()
+        for k, target_mm in enumerate(args.targets_mm):
+            try:
+                check_target(self.service.config, target_mm)
+            except ValueError as error:
+                raise RigError(
+                    ErrorKind.INVALID, f"the campaign's target {k + 1}: {error}"
+                ) from None
         try:
             campaign_id = self.service.campaigns.submit(args.name, args.spec, args.steps)
         except OverflowError as error:

@@ -183,3 +183,58 @@ def test_a_bad_decimation_is_a_clear_refusal(client, every):
         ws.receive_json()
     assert refused.value.code == 1008
     assert "every must be a whole number" in refused.value.reason
+
+
+@pytest.mark.parametrize(
+    ("path", "body", "named"),
+    [
+        ("/calibrate/hover", {"rates_hz": [0, 0], "target_mm": [9, 0, 0]}, "rates_hz"),
+        ("/calibrate/hover", {"rates_hz": [2, 2], "target_mm": [9, 0, 0]}, "two different"),
+        ("/calibrate/hover", {"speed_mm_s": 1e-300, "target_mm": [9, 0, 0]}, "speed_mm_s"),
+        ("/calibrate/hover", {"target_mm": [1e300, 0, 0]}, "target_mm"),
+        ("/campaigns", {"steps": [{"action": "check_coils", "rates_hz": [0]}]}, "rates_hz"),
+        ("/campaigns", {"steps": [{"action": "check_coils", "resolution_hz": 1e-300}]},
+         "resolution_hz"),
+        ("/campaigns", {"steps": [{"action": "initialize", "target_mm": [1e300, 0, 0]}]},
+         "target_mm"),
+        ("/initialize", {"target_mm": [1e300, 0, 0]}, "target_mm"),
+    ],
+)  # fmt: skip
+def test_a_calibration_or_target_that_cannot_be_measured_or_reached_is_refused(
+    client, path, body, named
+):
+    """Audit findings: check_coils at [0] failed with no reason, calibrate_hover at [0, 0]
+    said "SVD did not converge", a resolution of 1e-300 Hz said "done" with an uncertainty
+    of 0, a speed of 1e-300 mm/s proposed f_down = f_hover = f_up, and a campaign steering
+    to x = 1e300 mm was queued (201)."""
+    headers = locked(client)
+    reply = send(client, "POST", path, body, **headers)
+    assert reply.status_code == 422, reply.text
+    assert named in reply.text
+    assert client.get("/api/v1/state").json()["active_campaign"] is None
+
+
+def test_a_campaign_steering_out_of_the_channel_or_view_is_refused_when_queued(client):
+    headers = locked(client)
+    hold = {"action": "initialize", "target_mm": [9.0, 0.0, 0.0]}
+    sweep = {"parameter": "target_mm", "values": [[9.0, 0.0, 0.0], [9.0, 0.0, 5.0]]}
+    reply = send(client, "POST", "/campaigns", {"steps": [hold], "sweep": sweep}, **headers)
+    assert reply.status_code == 422
+    assert "target 2: target (0, 5) mm is not inside the 3 mm channel" in reply.json()["detail"]
+    away = {"steps": [hold | {"target_mm": [900.0, 0.0, 0.0]}]}
+    reply = send(client, "POST", "/campaigns", away, **headers)
+    assert reply.status_code == 422
+    assert "target x 900 mm is outside the view" in reply.json()["detail"]
+    assert client.get("/api/v1/campaigns").json()["total"] == 0
+
+
+def test_a_read_only_rig_refuses_to_initialize_since_it_could_not_record(tmp_path):
+    """Audit finding: on a read-only data disk INITIALIZE ran to START with nothing recorded
+    and nothing said but the strip's flag."""
+    with client_for(tmp_path, server={"min_free_disk_mb": 1e12}) as client:
+        headers = locked(client)
+        assert client.get("/api/v1/state").json()["read_only"]
+        reply = send(client, "POST", "/initialize", {"target_mm": [9, 0, 0]}, **headers)
+        assert reply.status_code == 507
+        assert "read-only: the data disk has" in reply.json()["detail"]
+        assert client.get("/api/v1/state").json()["mode"] == "IDLE"
