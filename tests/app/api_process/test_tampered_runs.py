@@ -184,3 +184,19 @@ def test_twelve_callers_of_one_report_wait_for_one_making(run, monkeypatch):
     assert len({r.text for r in replies}) == 1
     assert len(made) == 1
     assert client.get("/api/v1/state").status_code == 200
+
+
+def test_no_reply_to_an_observer_names_the_data_directory(recorded):
+    """Audit finding: absolute paths of the data directory appeared in replies."""
+    client, run_id, directory = recorded
+    root = str(directory.parent.parent)
+    assert report(client, run_id).status_code == 200
+    campaign_id = client.get("/api/v1/campaigns").json()["campaigns"][0]["id"]
+    paths = client.get("/openapi.json").json()["paths"]
+    gets = [p for p, ops in paths.items() if "get" in ops and "{name}" not in p]
+    assert len(gets) >= 10
+    for path in gets:
+        url = path.replace("{run_id}", run_id).replace("{campaign_id}", campaign_id)
+        reply = client.get(url)
+        assert reply.status_code == 200, (url, reply.text)
+        assert root not in reply.text, url
