@@ -47,5 +47,6 @@ def test_a_long_line_is_drawn_as_its_band_in_bounded_points():
     assert np.nanmax(drawn) == pytest.approx(1.0, abs=1e-3)  # the band kept, not aliased away
     assert np.nanmin(drawn) == pytest.approx(-1.0, abs=1e-3)
     assert np.all(np.diff(drawn_t) >= 0)
-    short_t, short = plots._envelope(time_s[:100], wobble[:100])
+    short_t, short = plots._envelope(time_s[:100], wobble[:100])  # short lines drawn whole
     assert np.array_equal(short_t, time_s[:100])
+    assert np.array_equal(short, wobble[:100], equal_nan=True)
