@@ -1,7 +1,9 @@
 """The door in front of the API: a browser's request from another site is refused (403: the
 cookies must not work for it); on a server with tokens, a request without a valid one is
-refused (401) before its body is read; a body is bounded (413 beyond `max_bytes`) — so nobody
-without a token can make the server read and parse megabytes."""
+refused (401) before its body is read; a body is bounded (413 beyond `max_bytes` for a
+campaign's routes, `MAX_SMALL_BODY_BYTES` for every other) — so nobody without a token can make
+the server read megabytes, and no body but a campaign's is parsed on the event loop at more
+than a few kilobytes."""
 
 from __future__ import annotations
 
@@ -20,6 +22,8 @@ Send = Callable[[Message], Awaitable[None]]
 ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 
 MAX_BODY_BYTES = 2 * 1024 * 1024  # a campaign file's text is at most 1 MB
+MAX_SMALL_BODY_BYTES = 64 * 1024  # a setting, a lock, a target: a few hundred bytes
+LARGE_BODIES = ("/api/v1/campaigns", "/api/v1/campaigns/text")
 WITH_BODY = {"POST", "PUT", "PATCH", "DELETE"}
 
 
@@ -42,6 +46,7 @@ class RequestGuard:
             return
         connection = HTTPConnection(scope)  # its headers and cookies; the body is not read
         headers = connection.headers
+        limit = self.max_bytes if scope["path"] in LARGE_BODIES else MAX_SMALL_BODY_BYTES
         if not same_origin(headers, self.origins):
             await _refuse(send, 403, "a request from another site's page")
             return
@@ -49,8 +54,8 @@ class RequestGuard:
             await _refuse(send, 401, "a valid token is needed", {"www-authenticate": "Bearer"})
             return
         declared = headers.get("content-length", "")
-        if declared.isdigit() and int(declared) > self.max_bytes:
-            await _refuse(send, 413, f"the body is over {self.max_bytes} bytes")
+        if declared.isdigit() and int(declared) > limit:
+            await _refuse(send, 413, f"the body is over {limit} bytes")
             return
         body = bytearray()  # read here, bounded, whatever the length claimed
         while True:
@@ -58,8 +63,8 @@ class RequestGuard:
             if message["type"] == "http.disconnect":
                 return
             body += message.get("body", b"")
-            if len(body) > self.max_bytes:
-                await _refuse(send, 413, f"the body is over {self.max_bytes} bytes")
+            if len(body) > limit:
+                await _refuse(send, 413, f"the body is over {limit} bytes")
                 return
             if not message.get("more_body", False):
                 break

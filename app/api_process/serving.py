@@ -12,6 +12,7 @@ from typing import Any
 import uvicorn
 
 GRACE_S = 2  # seconds clients get to finish once a stop signal came
+WS_MAX_MESSAGE_BYTES = 4096  # clients send the WebSockets nothing; uvicorn would buffer 16 MB
 
 
 class ApiServer(uvicorn.Server):
@@ -24,7 +25,12 @@ class ApiServer(uvicorn.Server):
         on_stop: Callable[[str], None] | None = None,
     ) -> None:
         config = uvicorn.Config(
-            app, host=host, port=port, log_level="warning", timeout_graceful_shutdown=GRACE_S
+            app,
+            host=host,
+            port=port,
+            log_level="warning",
+            timeout_graceful_shutdown=GRACE_S,
+            ws_max_size=WS_MAX_MESSAGE_BYTES,
         )
         super().__init__(config)
         self._on_stop = on_stop

@@ -75,6 +75,26 @@ def test_hostile_campaign_texts_are_refused_by_the_served_server(live, text):
     assert len(reply.text) < 2_000
 
 
+def test_a_websocket_client_that_sends_a_megabyte_is_closed_unread(live):
+    """The WebSockets take nothing from clients; uvicorn would have buffered 16 MB of it."""
+    import asyncio
+
+    from websockets.asyncio.client import connect
+    from websockets.exceptions import ConnectionClosed
+
+    async def send_a_megabyte() -> int | None:
+        url = live.replace("http://", "ws://") + "/api/v1/ws/telemetry"
+        async with connect(url) as ws:
+            await ws.send("x" * 1_000_000)
+            try:
+                while True:
+                    await asyncio.wait_for(ws.recv(), 10)
+            except ConnectionClosed as closed:
+                return closed.rcvd.code if closed.rcvd else None
+
+    assert asyncio.run(send_a_megabyte()) == 1009  # "message too big"
+
+
 def test_after_the_fuzzing_the_server_answers_and_reset_leaves_fault(served, live):
     with httpx.Client(base_url=f"{live}/api/v1", timeout=15) as api:
         headers = {"X-Helixlab-Lock": lock_key(live)}

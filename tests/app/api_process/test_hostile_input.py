@@ -125,6 +125,10 @@ def test_bodies_are_bounded_and_a_server_with_tokens_refuses_before_reading(tmp_
         operator = {"Authorization": f"Bearer {OPERATOR}"}
         too_big = client.post("/api/v1/campaigns", content=big, headers=operator)
         assert too_big.status_code == 413
+        setting = b'{"gain": [1, 1, 1], "pad": "' + b"x" * 70_000 + b'"}'  # not a campaign
+        too_big = client.put("/api/v1/settings/coils", content=setting, headers=operator)
+        assert too_big.status_code == 413
+        assert too_big.json()["detail"] == "the body is over 65536 bytes"
         assert client.get("/api/v1/state", headers=operator).status_code == 200
 
 
