@@ -200,3 +200,26 @@ def test_no_reply_to_an_observer_names_the_data_directory(recorded):
         reply = client.get(url)
         assert reply.status_code == 200, (url, reply.text)
         assert root not in reply.text, url
+
+
+def test_reports_wait_in_a_bounded_queue(tmp_path, monkeypatch):
+    """Beyond MAX_JOBS runs' reports being made or waiting, a caller is told to ask again."""
+    monkeypatch.setattr(reports, "MAX_JOBS", 2)
+    release = asyncio.Event()
+
+    async def slow(self, directory):
+        await release.wait()
+        return {"run": directory.name}
+
+    monkeypatch.setattr(reports.Reports, "_make", slow)
+
+    async def ask_for_three() -> list[object]:
+        queue = reports.Reports()
+        waiting = [asyncio.create_task(queue.report(tmp_path / n)) for n in ("a", "b", "a")]
+        await asyncio.sleep(0)
+        with pytest.raises(reports.RigError, match="2 reports are being made"):
+            await queue.report(tmp_path / "c")
+        release.set()
+        return await asyncio.gather(*waiting)
+
+    assert asyncio.run(ask_for_three()) == [{"run": "a"}, {"run": "b"}, {"run": "a"}]
