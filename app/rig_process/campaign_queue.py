@@ -5,6 +5,7 @@ it survives restarts, paused — after a restart nothing starts without an opera
 from __future__ import annotations
 
 import logging
+import sqlite3
 import threading
 import time
 from typing import Any
@@ -125,6 +126,8 @@ class CampaignQueue:
             self.catalog.update_campaign(campaign_id, status="failed")
             return
         self._control = CampaignControl()
+        if self._stop.is_set():  # stopped while this one was read: it runs no step
+            self._control.aborted.set()
         self.active_id = campaign_id
         self.active_since_s = time.time()
         self.recorder.campaign_id = campaign_id
@@ -148,4 +151,12 @@ class CampaignQueue:
             self.recorder.campaign_id = None
             self.active_id = self.active_action = self.active_since_s = None
             steps = record["steps"]
-            self.catalog.update_campaign(campaign_id, status=status, step=steps, results=results)
+            try:
+                self.catalog.update_campaign(
+                    campaign_id, status=status, step=steps, results=results
+                )
+            except sqlite3.ProgrammingError:  # closed: the rig stopped before a step ended
+                log.warning(
+                    "campaign %s outlived the rig's shutdown: the next start marks it interrupted",
+                    campaign_id,
+                )

@@ -36,3 +36,31 @@ def test_a_wedged_engine_cannot_keep_the_outputs_on(tmp_path):
         service.close(timeout_s=1.0)
         assert time.monotonic() - started < 10.0
         release.set()
+
+
+def test_a_campaign_that_outlives_the_shutdown_ends_without_a_write_to_a_closed_catalog(
+    tmp_path, monkeypatch
+):
+    """A step that has not ended when the close's wait for campaigns runs out: the catalog is
+    closed under it, and when it ends its record is left for the next start to mark
+    interrupted (the thread raised on the closed database)."""
+    crashed: list[threading.ExceptHookArgs] = []
+    monkeypatch.setattr(threading, "excepthook", crashed.append)
+    service = RigService(RigConfig(), tmp_path, virtual_time=True)
+    release = threading.Event()
+    engine_step = service.engine.step
+    try:
+        spec = {"steps": [{"action": "hover", "duration_s": 600}]}
+        campaign_id = service.campaigns.submit("long", spec, 1)
+        wait_for(lambda: service.campaigns.active_id == campaign_id, timeout_s=30)
+        service.engine.step = lambda: release.wait(30) and engine_step()  # held
+        time.sleep(0.2)
+        service.campaigns.stop(timeout_s=0.1)  # as close() does, its wait run out
+        service.catalog.close()
+        release.set()
+        service.campaigns._thread.join(timeout=30)
+        assert not service.campaigns._thread.is_alive()
+        assert crashed == []
+    finally:
+        release.set()
+        service.close(timeout_s=1.0)
