@@ -32,8 +32,23 @@ ROLLS = 8  # the silhouette's centroid averaged over this many angles of a turn
 
 def axial_resistance_n_s_m(config: RigConfig) -> float:
     """R_xx: axial force per axial velocity with the rotation held by the field."""
-    resistance = np.linalg.inv(swimmer_mobility(twin_config(config)))
+    return _axial_resistance_n_s_m(config.model_dump_json())
+
+
+# A report asks for these once per ACOUSTIC window, of one configuration: the swimmer's
+# hydrodynamics (numerical integrals) took 0.1 s a window, 60 s of a 10-hour run's report.
+@lru_cache(maxsize=8)
+def _axial_resistance_n_s_m(config_json: str) -> float:
+    resistance = np.linalg.inv(
+        swimmer_mobility(twin_config(RigConfig.model_validate_json(config_json)))
+    )
     return float(1.0 / np.linalg.inv(resistance[:3, :3])[0, 0])
+
+
+@lru_cache(maxsize=8)
+def _twin(config_json: str) -> Twin:
+    """The configured swimmer at rest, for its acoustic load (which does not move it)."""
+    return Twin(twin_config(RigConfig.model_validate_json(config_json)))
 
 
 def acoustic_field(config: RigConfig, acoustic: AcousticConfig) -> AcousticField:
@@ -72,7 +87,7 @@ def predicted_force_n(
 ) -> float:
     """The chain-of-spheres axial force, time-averaged over the burst, at each seen position
     (the silhouette's centroid) of the window, averaged."""
-    load = Twin(twin_config(config)).acoustic_load(acoustic_field(config, acoustic))
+    load = _twin(config.model_dump_json()).acoustic_load(acoustic_field(config, acoustic))
     com_x_m = (centroid_x_mm[np.isfinite(centroid_x_mm)] - visible_offset_mm(config)) * MM
     if not len(com_x_m):
         raise ValueError("no tracked position in the window")
