@@ -66,8 +66,8 @@ class Intake:
             self._waiting -= 1
 
     async def _read(self, text: str, kind: Literal["toml", "json"]) -> dict[str, Any]:
-        if self._pool is None:
-            self._pool = _CONTEXT.Pool(1, initializer=_bounded_memory)
+        if self._pool is None:  # the first start launches the fork server: off the event loop
+            self._pool = await asyncio.to_thread(_CONTEXT.Pool, 1, initializer=_bounded_memory)
         loop = asyncio.get_running_loop()
         done: asyncio.Future[dict[str, Any]] = loop.create_future()
 
@@ -88,10 +88,10 @@ class Intake:
         try:
             return await asyncio.wait_for(done, TIMEOUT_S)
         except TimeoutError:
-            self.close()  # the worker is still at it: a new one for the next text
+            await asyncio.to_thread(self.close)  # the worker is still at it: a new one next
             raise ValueError(f"the campaign took over {TIMEOUT_S:g} s to read") from None
         except MemoryError:
-            self.close()
+            await asyncio.to_thread(self.close)
             raise ValueError(f"the campaign needs over {MEMORY_BYTES >> 30} GiB to read") from None
 
     def close(self) -> None:

@@ -364,7 +364,9 @@ async def run_report(run_id: str, api: ApiDep, _: Observer) -> dict[str, Any]:
     except RigError as error:
         raise refusal(error) from None
     except OSError as error:  # the disk is full: said by `python -m app.report`
-        raise HTTPException(status.HTTP_507_INSUFFICIENT_STORAGE, error.strerror) from None
+        raise HTTPException(
+            status.HTTP_507_INSUFFICIENT_STORAGE, error.strerror or str(error)
+        ) from None
     return report | {"html": f"{router.prefix}/runs/{run_id}/files/report/report.html"}
 
 

@@ -88,7 +88,7 @@ def test_names_are_bounded_and_refusals_do_not_echo_megabytes(client):
     assert reply.status_code == 422
     assert "name: String should have at most 200 characters" in reply.json()["detail"]
     assert len(reply.text) < 1_000
-    echoed = client.post("/api/v1/lock", json={"holder": "x" * 490_000})
+    echoed = client.post("/api/v1/lock", json={"holder": "x" * 60_000})  # under 64 KB
     assert echoed.status_code == 422
     assert len(echoed.text) < 1_000
     schema = client.get("/openapi.json").json()
