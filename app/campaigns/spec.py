@@ -110,9 +110,8 @@ class CheckCoilsStep(Step):
     # None: the field at which the configured constants put step-out at 8 Hz, a rate at which
     # the swimmer stays in view long enough to be measured (never above the presets' field)
     field_mt: FieldMt | None = None
-    rates_hz: list[MeasuredRateHz] = Field(
-        default_factory=list, max_length=20
-    )  # []: 0.4–1.6 × predicted
+    # []: 0.4–1.6 × the predicted step-out rate
+    rates_hz: list[MeasuredRateHz] = Field(default_factory=list, max_length=20)
     settle_s: DurationS = 0.3
     measure_s: DurationS = 0.7
     # the step-out search stops at this: 1e-300 said "done" with an uncertainty of 0
