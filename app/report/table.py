@@ -78,7 +78,7 @@ FRAMES_COUNTED_BYTES = 1 << 20
 def load_run(source: Path) -> RunTable:
     """A run's directory or a table (ValueError, in words, for anything else, a damaged file
     or a table over `MAX_FRAMES` rows). The table is read a row at a time into the columns
-    a report uses: its memory is ~200 bytes a frame whatever the run's length."""
+    a report uses: a few hundred bytes a frame (337 measured), whatever the run's length."""
     directory = source if source.is_dir() else None
     path = source / "telemetry.csv" if directory is not None else source
     if not path.is_file():
@@ -89,7 +89,7 @@ def load_run(source: Path) -> RunTable:
     if lines > MAX_FRAMES + 1:
         raise ValueError(
             f"{path} has {lines - 1} rows; a report reads at most {MAX_FRAMES} frames "
-            f"({MAX_FRAMES / 143 / 3600:.1f} h at 143 fps)"
+            f"({MAX_FRAMES / 30 / 3600:.0f} h at 30 fps, {MAX_FRAMES / 143 / 3600:.1f} h at 143 fps)"
         )
     with path.open(newline="") as table:
         numbers, texts = _read_columns(path, csv.reader(line for line in table if line[:1] != "#"))
