@@ -89,7 +89,8 @@ def load_run(source: Path) -> RunTable:
     if lines > MAX_FRAMES + 1:
         raise ValueError(
             f"{path} has {lines - 1} rows; a report reads at most {MAX_FRAMES} frames "
-            f"({MAX_FRAMES / 30 / 3600:.0f} h at 30 fps, {MAX_FRAMES / 143 / 3600:.1f} h at 143 fps)"
+            f"({MAX_FRAMES / 30 / 3600:.0f} h at 30 fps, "
+            f"{MAX_FRAMES / 143 / 3600:.1f} h at 143 fps)"
         )
     with path.open(newline="") as table:
         numbers, texts = _read_columns(path, csv.reader(line for line in table if line[:1] != "#"))
