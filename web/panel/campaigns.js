@@ -45,15 +45,14 @@ function outcomes(counts) {
   return Object.entries(counts).map(([k, v]) => `${v} ${k}`).join(", ") || "—";
 }
 
-// the queue (oldest first, as it runs) and the newest finished ones, a page of each
+// The queue (oldest first, as it runs) and the newest finished campaigns, from one page of
+// the newest (two requests could disagree: one campaign in both, as it ends). At most 21
+// wait or run, all of them newer than anything finished but what was aborted in the queue.
 async function fetchCampaigns() {
-  const active = ACTIVE.map((s) => `status=${s}`).join("&");
-  const finished = ["completed", "failed", "aborted", "interrupted"].map((s) => `status=${s}`).join("&");
-  const [queue, history] = await Promise.all([
-    call("GET", `/campaigns?${active}&limit=200`),
-    call("GET", `/campaigns?${finished}&limit=${HISTORY_SHOWN}`),
-  ]);
-  return { queue: queue.campaigns.reverse(), history: history.campaigns, finished: history.total };
+  const page = await call("GET", "/campaigns?limit=200");
+  const queue = page.campaigns.filter((c) => ACTIVE.includes(c.status)).reverse();
+  const finished = page.campaigns.filter((c) => !ACTIVE.includes(c.status));
+  return { queue, history: finished.slice(0, HISTORY_SHOWN), finished: page.total - queue.length };
 }
 
 export function CampaignsPage() {
