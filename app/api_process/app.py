@@ -79,7 +79,6 @@ def create_app(
             yield
         finally:
             api.video.close()
-            api.intake.close()
             api.catalog.close()
             await api.link.close()
 
