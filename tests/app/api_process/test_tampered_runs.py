@@ -113,9 +113,10 @@ def test_a_cached_report_that_is_not_one_is_made_again(run, cached):
     assert reports.cached(directory) == json.loads((directory / "report/report.json").read_text())
 
 
-def test_a_header_that_is_not_json_s_own_is_not_served(run):
+@pytest.mark.parametrize("header", ['{"fps": NaN}', '{"fps": 30, "gain": 1e400}'])
+def test_a_header_that_is_not_json_s_own_is_not_served(run, header):
     client, run_id, directory = run
-    (directory / "run.json").write_text('{"fps": NaN}')
+    (directory / "run.json").write_text(header)  # 1e400: Python's json reads infinity
     reply = client.get(f"/api/v1/runs/{run_id}")
     assert reply.status_code == 200
     assert reply.json()["header"] is None
