@@ -1,8 +1,10 @@
 """Schema fuzzing (schemathesis, a fuzzer no one here wrote) of the OpenAPI spec against a live
-`helixlab serve` on the simulated rig, as a user starts it (supervised), with the operator lock
-held, then the audit's hostile campaign texts: no request may answer 5xx, and afterwards the
-server still answers, RESET still leaves FAULT, and the supervisor never stepped in. Bounded in
-examples."""
+`helixlab serve` on the simulated rig, as a user starts it (supervised, on the wall clock), with
+the operator lock held, then the audit's hostile campaign texts: no request may answer 5xx, and
+afterwards the server still answers, RESET still leaves FAULT, and the supervisor never stepped
+in. Bounded in examples."""
+
+import subprocess
 
 import httpx
 import pytest
@@ -17,19 +19,24 @@ EXAMPLES_PER_OPERATION = 25
 @pytest.fixture(scope="module")
 def served(tmp_path_factory):
     port = free_port()
-    server = start_server(tmp_path_factory.mktemp("fuzz-data"), port)
+    server = start_server(tmp_path_factory.mktemp("fuzz-data"), port, virtual_time=False)
     yield server, f"http://127.0.0.1:{port}"
     stop_server(server)
 
 
 @pytest.fixture
 def live(served):
+    SERVERS[served[1]] = served[0]
     return served[1]
+
+
+SERVERS: dict[str, subprocess.Popen] = {}  # by address: whose log a failure shows
 
 
 def lock_key(base: str) -> str:
     """The lock, taken anew for each case (a fuzzed DELETE /lock or force-take may drop it)."""
     reply = httpx.post(f"{base}/api/v1/lock", json={"force": True, "holder": "fuzz"}, timeout=15)
+    assert reply.status_code == 200, (reply.text, SERVERS[base].log_path.read_text()[-4000:])
     return str(reply.json()["key"])
 
 
