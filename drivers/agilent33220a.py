@@ -1,20 +1,28 @@
 """Agilent (Keysight) 33220A function generator over VISA (pyvisa, pyvisa-py backend).
 
-Any VISA resource works: `USB0::0x0957::0x0407::<serial>::INSTR`, `GPIB0::10::INSTR`,
-`TCPIP0::<host>::inst0::INSTR`, `TCPIP0::<host>::5025::SOCKET`. Every setting is followed by
-draining `SYSTem:ERRor?`; any error the instrument reports is raised with its own words, after
-switching the output off. `apply` configures with the output off, reads every value back, and
-only then switches the output on as asked.
+Any VISA resource works: `USB0::0x0957::0x0407::<serial>::INSTR` (pyusb), `GPIB0::10::INSTR`,
+`TCPIP0::<host>::inst0::INSTR`, `TCPIP0::<host>::5025::SOCKET`. Every failure of the transport
+(pyvisa's VisaIOError, pyvisa-py's ValueError from USB and OSError from sockets) becomes an
+`InstrumentError`. Every setting is followed by draining `SYSTem:ERRor?`; any error the
+instrument reports is raised with its own words, after switching the output off.
 
-The load is set explicitly (`OUTP:LOAD 50`, the RF amplifier's input), so amplitudes are Vpp
-across the amplifier. After an I/O failure the next call reconnects.
+Opening clears the device (a stale answer of an earlier session cannot answer the next query)
+and puts it in the known state `KNOWN_STATE`: sine, Vpp, the load, triggered burst, no
+modulation, no sweep. Those settings decide the output as much as the amplitude does (a gated
+square wave in Vrms into a high-Z setting is 51× the sine asked for), so every read-back checks
+them too: changed behind helixlab's back, the output is switched off and it is an error.
+`apply` configures with the output off, rounds toward zero to the instrument's resolution (never
+above what the limits passed), reads every value back, and only then switches the output on as
+asked. After an I/O failure the next call reconnects.
 """
 
 from __future__ import annotations
 
 import contextlib
+import math
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
+from decimal import ROUND_DOWN, Decimal
 from typing import TypeVar
 
 import pyvisa
@@ -32,8 +40,38 @@ from drivers.base import (
 MAKERS = ("Agilent Technologies", "Keysight Technologies")
 MODEL = "33220A"
 BURST_GAP_S = 200e-9  # the instrument needs the period to exceed the burst by this much
-READ_BACK_TOLERANCE = 1e-6  # relative
+READ_BACK_TOLERANCE = 1e-6  # relative: the values sent are on the instrument's grid
+FREQUENCY_RESOLUTION_HZ = 1e-6  # the 33220A's data sheet: 1 µHz
+VOLTAGE_DIGITS = 4  # amplitude and offset: 4 digits (the data sheet's resolution)
+INF_LOAD = 9.9e37  # what OUTP:LOAD? answers for INFinity
 T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class Fixed:
+    """A setting helixlab fixes at open and never changes: the query, the answer that says it
+    holds, and the command that makes it hold."""
+
+    query: str
+    answer: str
+    command: str
+
+
+# In the order they are set: modulation and sweep off before the function (PWM holds only with
+# a pulse), the unit before any amplitude is read.
+KNOWN_STATE = (
+    Fixed("AM:STAT?", "0", "AM:STAT OFF"),
+    Fixed("FM:STAT?", "0", "FM:STAT OFF"),
+    Fixed("FSK:STAT?", "0", "FSK:STAT OFF"),
+    Fixed("PWM:STAT?", "0", "PWM:STAT OFF"),
+    Fixed("SWE:STAT?", "0", "SWE:STAT OFF"),
+    Fixed("FUNC?", "SIN", "FUNC SIN"),
+    Fixed("VOLT:UNIT?", "VPP", "VOLT:UNIT VPP"),
+    Fixed("BURS:MODE?", "TRIG", "BURS:MODE TRIG"),
+)
+OUTPUT_QUERIES = ("BURS:STAT?", "BURS:NCYC?", "BURS:INT:PER?", "BURS:PHAS?", "TRIG:SOUR?",
+                  "FREQ?", "VOLT?", "VOLT:OFFS?", "OUTP?")  # fmt: skip
+TRANSPORT_ERRORS = (VisaIOError, OSError, ValueError)  # pyvisa-py's, by transport
 
 
 def scpi_number(value: float) -> str:
@@ -60,21 +98,23 @@ class Agilent33220A:
     # --- session ------------------------------------------------------------------------
 
     def open(self) -> str:
-        """Connect, check it is a 33220A, and put it in a known, safe state (output off)."""
-        if self._rm is None:
-            self._rm = pyvisa.ResourceManager("@py")
+        """Connect, clear the device, check it is a 33220A, and put it in the known state,
+        output off."""
         try:
+            if self._rm is None:
+                self._rm = pyvisa.ResourceManager("@py")
             session = self._rm.open_resource(
                 self.resource,
                 read_termination="\n",
                 write_termination="\n",
                 timeout=round(self.timeout_s * 1000),
             )
-        except VisaIOError as error:
+        except TRANSPORT_ERRORS as error:  # USB: "No device found."; VXI-11: refused
             raise InstrumentDisconnectedError(
-                f"cannot reach the 33220A at {self.resource}: {error.description}"
+                f"cannot reach the 33220A at {self.resource}: {_said(error)}"
             ) from error
         self._session = session  # type: ignore[assignment]
+        self._guarded("device clear", lambda: _clear(self._io()))
         identity = self._query("*IDN?")
         maker, _, rest = identity.partition(",")
         if maker not in MAKERS or rest.split(",")[0] != MODEL:
@@ -85,11 +125,14 @@ class Agilent33220A:
         self.identity = identity
         self._send("*CLS")
         self._set("OUTP OFF")
-        self._set(f"OUTP:LOAD {scpi_number(self.load_ohm)}")
-        self._set("FUNC SIN")
-        self._set("VOLT:UNIT VPP")
-        self._set("BURS:MODE TRIG")
+        self._set_known_state()
         return identity
+
+    def _set_known_state(self) -> None:
+        for fixed in KNOWN_STATE:
+            self._set(fixed.command)
+        load = "INF" if math.isinf(self.load_ohm) else scpi_number(self.load_ohm)
+        self._set(f"OUTP:LOAD {load}")
 
     def close(self) -> None:
         if self._session is not None:
@@ -100,7 +143,7 @@ class Agilent33220A:
 
     def _drop(self) -> None:
         if self._session is not None:
-            with contextlib.suppress(VisaIOError):  # closing a dead session: nothing to do
+            with contextlib.suppress(*TRANSPORT_ERRORS):  # a dead session: nothing to do
                 self._session.close()
             self._session = None
 
@@ -122,10 +165,10 @@ class Agilent33220A:
             raise InstrumentDisconnectedError(
                 f"lost the 33220A at {self.resource} during {action!r}: {error.description}"
             ) from error
-        except OSError as error:  # pyvisa-py lets socket errors through (refused, reset)
+        except (OSError, ValueError) as error:  # pyvisa-py: sockets' OSError, USB's ValueError
             self._drop()
             raise InstrumentDisconnectedError(
-                f"cannot reach the 33220A at {self.resource} ({action!r}): {error}"
+                f"cannot reach the 33220A at {self.resource} ({action!r}): {_said(error)}"
             ) from error
 
     def _send(self, command: str) -> None:
@@ -161,12 +204,17 @@ class Agilent33220A:
         self._set("OUTP OFF")
 
     def apply(self, settings: GeneratorSettings) -> GeneratorSettings:
+        """Make `settings` (rounded toward zero to the instrument's resolution) its state and
+        return what it reads back; a known state that was changed is set again first."""
         _check_burst_fits(settings)
-        current = self.read_settings()
-        if _same_but_output(current, settings):
+        settings = on_grid(settings)
+        current, changed = self._read()
+        if not changed and _same_but_output(current, settings):
             self._set(f"OUTP {'ON' if settings.output_on else 'OFF'}")
             return self._verified(settings)
         self._set("OUTP OFF")
+        if changed:
+            self._set_known_state()
         self._set("BURS:STAT OFF")
         self._set(f"FREQ {scpi_number(settings.frequency_hz)}")
         # Offset to zero first: the amplitude's limit depends on the offset in force.
@@ -186,15 +234,33 @@ class Agilent33220A:
         return self._verified(settings)
 
     def read_settings(self) -> GeneratorSettings:
+        """The output's state; an InstrumentError, with the output switched off, if a setting
+        of the known state was changed behind helixlab's back (the front panel, another
+        program)."""
+        settings, changed = self._read()
+        if changed:
+            self._set("OUTP OFF")
+            raise InstrumentError(
+                f"33220A at {self.resource} was changed behind helixlab's back: "
+                f"{'; '.join(changed)}; output switched off"
+            )
+        return settings
+
+    def _read(self) -> tuple[GeneratorSettings, list[str]]:
         """Everything that decides the output, in one compound query (one round trip: nine
-        took the loop 50 ms in a busy process; IEEE 488.2 joins the answers with ';')."""
-        queries = ("BURS:STAT?", "BURS:NCYC?", "BURS:INT:PER?", "BURS:PHAS?", "TRIG:SOUR?",
-                   "FREQ?", "VOLT?", "VOLT:OFFS?", "OUTP?")  # fmt: skip
+        took the loop 50 ms in a busy process; IEEE 488.2 joins the answers with ';'), and
+        which settings of the known state do not hold (in words)."""
+        queries = (*(f.query for f in KNOWN_STATE), "OUTP:LOAD?", *OUTPUT_QUERIES)
         message = ";:".join(queries)
         answers = self._query(message).split(";")
         if len(answers) != len(queries):
             raise InstrumentError(f"33220A answered {message!r} with {';'.join(answers)!r}")
         said = dict(zip(queries, (a.strip() for a in answers), strict=True))
+        changed = [
+            f"{f.query[:-1]} is {said[f.query]}, not {f.answer}"
+            for f in KNOWN_STATE
+            if said[f.query].upper() != f.answer
+        ]
 
         def number(query: str) -> float:
             try:
@@ -202,6 +268,10 @@ class Agilent33220A:
             except ValueError:
                 raise InstrumentError(f"33220A answered {query!r} with {said[query]!r}") from None
 
+        load_ohm = number("OUTP:LOAD?")
+        load_ohm = math.inf if load_ohm >= INF_LOAD else load_ohm
+        if not math.isclose(load_ohm, self.load_ohm, rel_tol=READ_BACK_TOLERANCE):
+            changed.append(f"OUTP:LOAD is {said['OUTP:LOAD?']}, not {self.load_ohm:g} Ω")
         burst = None
         if said["BURS:STAT?"] == "1":
             burst = BurstSettings(
@@ -210,13 +280,14 @@ class Agilent33220A:
                 phase_deg=number("BURS:PHAS?"),
                 trigger_source=said["TRIG:SOUR?"],  # type: ignore[arg-type]
             )
-        return GeneratorSettings(
+        settings = GeneratorSettings(
             frequency_hz=number("FREQ?"),
             amplitude_vpp=number("VOLT?"),
             offset_v=number("VOLT:OFFS?"),
             burst=burst,
             output_on=said["OUTP?"] == "1",
         )
+        return settings, changed
 
     def _verified(self, wanted: GeneratorSettings) -> GeneratorSettings:
         got = self.read_settings()
@@ -224,6 +295,44 @@ class Agilent33220A:
             self._set("OUTP OFF")
             raise InstrumentError(f"33220A read back {got}, not the {wanted} asked for")
         return got
+
+
+def on_grid(settings: GeneratorSettings) -> GeneratorSettings:
+    """`settings` as the instrument can hold them: the frequency to the nearest µHz, the
+    amplitude and the offset toward zero to 4 digits (so never more than was asked)."""
+    frequency_hz = round(settings.frequency_hz / FREQUENCY_RESOLUTION_HZ) * FREQUENCY_RESOLUTION_HZ
+    return replace(
+        settings,
+        frequency_hz=frequency_hz,
+        amplitude_vpp=_toward_zero(settings.amplitude_vpp, VOLTAGE_DIGITS),
+        offset_v=_toward_zero(settings.offset_v, VOLTAGE_DIGITS),
+    )
+
+
+def _toward_zero(value: float, digits: int) -> float:
+    """`value` cut to `digits` significant digits (1.23456 → 1.234, −1.23456 → −1.234), from
+    its shortest decimal, so that 0.1 stays 0.1."""
+    if value == 0.0 or not math.isfinite(value):
+        return value
+    exact = Decimal(repr(value))
+    step = Decimal(1).scaleb(exact.adjusted() - digits + 1)
+    return float(exact.quantize(step, rounding=ROUND_DOWN))
+
+
+def _clear(session: pyvisa.resources.MessageBasedResource) -> None:
+    """Device clear (VXI-11, USB-TMC, GPIB; a raw socket drains what is pending); a transport
+    without one is fresh at open anyway."""
+    try:
+        session.clear()
+    except VisaIOError as error:
+        if error.error_code != constants.StatusCode.error_nonsupported_operation:
+            raise
+
+
+def _said(error: Exception) -> str:
+    """What a transport error says, on one line."""
+    text = error.description if isinstance(error, VisaIOError) else str(error)
+    return " ".join(text.split()) or type(error).__name__
 
 
 def _check_burst_fits(settings: GeneratorSettings) -> None:

@@ -11,10 +11,19 @@ Limits (sine): 1 µHz–20 MHz; 10 mVpp–10 Vpp into 50 Ω (doubled into high Z
 |offset| + Vpp/2 ≤ 5 V into 50 Ω; burst period 1 µs–500 s and longer than cycles/frequency +
 200 ns; 1–50 000 cycles. Out-of-range values are clamped and queue -222 "Data out of range";
 a setting that another one makes impossible is adjusted with -221 "Settings conflict".
+
+Resolution, as the data sheet gives it: frequency 1 µHz; amplitude and offset 4 digits (of the
+value displayed); a value set is rounded to it, and read back rounded.
+
+Modulation (AM, FM, FSK, PWM), sweep and burst exclude each other: enabling one switches the
+others off, as on the instrument. PWM needs the pulse function; AM, FM, FSK and sweep cannot
+carry pulse, noise or DC (-221, refused); a change of function that one enabled cannot carry
+switches it off (-221).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
 from collections.abc import Callable
@@ -55,6 +64,23 @@ PHASE_SUFFIXES = {"DEG": 1.0}
 OUT_OF_RANGE = (-222, "Data out of range")
 T = TypeVar("T")
 CONFLICT = (-221, "Settings conflict")
+FREQUENCY_RESOLUTION_HZ = 1e-6
+VOLTAGE_DIGITS = 4
+MODULATIONS = ("AM", "FM", "FSK", "PWM")
+CARRIES = {  # which functions each modulation (and sweep) can be applied to
+    "AM": ("SIN", "SQU", "RAMP"),
+    "FM": ("SIN", "SQU", "RAMP"),
+    "FSK": ("SIN", "SQU", "RAMP"),
+    "PWM": ("PULS",),
+    "SWEEP": ("SIN", "SQU", "RAMP"),
+}
+
+
+def round_digits(value: float, digits: int) -> float:
+    """`value` to `digits` significant digits, as the instrument keeps it."""
+    if value == 0.0 or not math.isfinite(value):
+        return value
+    return round(value, digits - 1 - math.floor(math.log10(abs(value))))
 
 
 @dataclass(frozen=True)
@@ -72,6 +98,8 @@ class GeneratorOutput:
     burst_period_s: float
     burst_phase_deg: float
     trigger_source: str
+    modulation: str  # "AM", "FM", "FSK", "PWM", or "" for none
+    sweep_on: bool
 
     def vpp_into(self, impedance_ohm: float) -> float:
         """Peak-to-peak volts across a load of this impedance (the divider with 50 Ω)."""
@@ -93,6 +121,8 @@ class _State:
     burst_period_s: float = 10e-3
     burst_phase_deg: float = 0.0
     trigger_source: str = "IMM"
+    modulation: str = ""
+    sweep_on: bool = False
 
 
 class Agilent33220A:
@@ -125,7 +155,7 @@ class Agilent33220A:
             return GeneratorOutput(
                 s.function, s.frequency_hz, s.emf_vpp, s.offset_emf_v, s.output_on, s.burst_on,
                 s.burst_mode, s.burst_cycles, s.burst_period_s, s.burst_phase_deg,
-                s.trigger_source,
+                s.trigger_source, s.modulation, s.sweep_on,
             )  # fmt: skip
 
     # --- display conversions ----------------------------------------------------------
@@ -214,6 +244,13 @@ class Agilent33220A:
         tree.add("BURSt:INTernal:PERiod", set=self._set_period, query=self._query_period)
         tree.add("BURSt:PHASe", set=self._set_phase, query=s("burst_phase_deg"))
         tree.add("TRIGger:SOURce", set=self._set_trigger_source, query=s("trigger_source"))
+        for name, header in zip(MODULATIONS, ("AM", "FM", "FSKey", "PWM"), strict=True):
+            tree.add(
+                f"{header}:STATe",
+                set=functools.partial(self._set_modulation, name),
+                query=functools.partial(self._query_modulation, name),
+            )
+        tree.add("SWEep:STATe", set=self._set_sweep, query=s("sweep_on"))
         return tree
 
     def _query_state(self, name: str) -> Callable[[list[str]], str]:
@@ -256,6 +293,12 @@ class Agilent33220A:
     def _set_function(self, params: list[str]) -> None:
         name = parse_choice(one(params), ["SINusoid", "SQUare", "RAMP", "PULSe", "NOISe", "DC"])
         self._update(function=name)
+        s = self._state
+        if (s.modulation and name not in CARRIES[s.modulation]) or (
+            s.sweep_on and name not in CARRIES["SWEEP"]
+        ):
+            self.errors.push(*CONFLICT)
+            self._update(modulation="", sweep_on=False)
         limit = MAX_FREQUENCY_HZ[name]
         if self._state.frequency_hz > limit:
             self.errors.push(*CONFLICT)
@@ -271,6 +314,7 @@ class Agilent33220A:
     def _set_frequency(self, params: list[str]) -> None:
         value = parse_number(one(params), FREQUENCY_SUFFIXES, self._frequency_keywords())
         limit = MAX_FREQUENCY_HZ[self._state.function]
+        value = round(value / FREQUENCY_RESOLUTION_HZ) * FREQUENCY_RESOLUTION_HZ
         self._update(frequency_hz=self._clamp(value, MIN_FREQUENCY_HZ, limit))
         self._fit_burst_period()
 
@@ -299,8 +343,12 @@ class Agilent33220A:
         value = parse_number(text, {"V": 1.0, "MV": 1e-3}, self._amplitude_keywords())
         return self._from_display(value, self._state.unit)
 
+    def _on_grid(self, emf_v: float) -> float:
+        """An open-circuit voltage whose displayed value has the instrument's 4 digits."""
+        return round_digits(emf_v * self._divider(), VOLTAGE_DIGITS) / self._divider()
+
     def _set_amplitude(self, params: list[str]) -> None:
-        emf = self._parse_amplitude(one(params))
+        emf = self._on_grid(self._parse_amplitude(one(params)))
         self._update(emf_vpp=self._clamp(emf, MIN_EMF_VPP, self._max_emf_vpp()))
 
     def _query_amplitude(self, params: list[str]) -> str:
@@ -315,7 +363,8 @@ class Agilent33220A:
     def _set_offset(self, params: list[str]) -> None:
         value = parse_number(one(params), {"V": 1.0, "MV": 1e-3}, self._offset_keywords())
         limit = MAX_EMF_PEAK_V - self._state.emf_vpp / 2.0
-        self._update(offset_emf_v=self._clamp(value / self._divider(), -limit, limit))
+        emf = self._on_grid(value / self._divider())
+        self._update(offset_emf_v=self._clamp(emf, -limit, limit))
 
     def _query_offset(self, params: list[str]) -> str:
         if params:
@@ -347,8 +396,33 @@ class Agilent33220A:
         return format_number(INF_LOAD_RESPONSE if math.isinf(load) else load)
 
     def _set_burst_state(self, params: list[str]) -> None:
-        self._update(burst_on=parse_bool(one(params)))
+        on = parse_bool(one(params))
+        self._update(burst_on=on)
+        if on:
+            self._update(modulation="", sweep_on=False)
         self._fit_burst_period()
+
+    def _set_modulation(self, name: str, params: list[str]) -> None:
+        on = parse_bool(one(params))
+        if not on:
+            if self._state.modulation == name:
+                self._update(modulation="")
+            return
+        if self._state.function not in CARRIES[name]:
+            raise ScpiError(*CONFLICT)
+        self._update(modulation=name, sweep_on=False, burst_on=False)
+
+    def _query_modulation(self, name: str, params: list[str]) -> str:
+        none(params)
+        return "1" if self._state.modulation == name else "0"
+
+    def _set_sweep(self, params: list[str]) -> None:
+        on = parse_bool(one(params))
+        if on and self._state.function not in CARRIES["SWEEP"]:
+            raise ScpiError(*CONFLICT)
+        self._update(sweep_on=on)
+        if on:
+            self._update(modulation="", burst_on=False)
 
     def _set_burst_mode(self, params: list[str]) -> None:
         self._update(burst_mode=parse_choice(one(params), ["TRIGgered", "GATed"]))
@@ -399,7 +473,7 @@ class Agilent33220A:
         """APPLy:SINusoid [f [, amplitude [, offset]]]: sine, burst off, output on."""
         if len(params) > 3:
             raise ILLEGAL_PARAMETER
-        self._update(function="SIN", burst_on=False)
+        self._update(function="SIN", burst_on=False, modulation="", sweep_on=False)
         setters = (self._set_frequency, self._set_amplitude, self._set_offset)
         for setter, value in zip(setters, params, strict=False):
             setter([value])

@@ -252,7 +252,8 @@ class Engine:
     def _watch_outputs(self) -> None:
         """Once a second, in every mode, the coil output's state and the generator read back:
         a coil output that stopped by itself, a generator output on outside ACOUSTIC (its
-        front panel, another program), off in it, or a waveform that is not the one set, is a
+        front panel, another program), off in it, a waveform that is not the one set, or any
+        setting of the generator's known state changed (the driver's read-back raises), is a
         fault with the outputs off — not a silent experiment (in IDLE nothing else writes)."""
         if self.frame % max(1, round(1.0 / self._period_s)):
             return
@@ -392,9 +393,8 @@ class Engine:
         self._event("mode", previous=previous.value, mode=target.value, reason=reason, **detail)
 
     def _switch_transducer_on(self) -> None:
-        settings = generator_settings(self._config.acoustic)
-        self.rig.generator.apply(settings)
-        self._transducer = settings
+        # What the generator read back (on its own resolution) is what later checks expect.
+        self._transducer = self.rig.generator.apply(generator_settings(self._config.acoustic))
 
     def _enter_fault(self, cause: str) -> None:
         """FAULT with `cause` latched and the outputs off. Already latched, the first cause

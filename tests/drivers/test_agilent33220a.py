@@ -75,11 +75,16 @@ def test_output_only_changes_touch_only_the_output(sim, driver):
     assert instrument.output.burst_on
 
 
-def test_small_values_keep_their_precision(driver):
-    small = GeneratorSettings(frequency_hz=1234.5678912, amplitude_vpp=0.0123456789)
-    got = driver.apply(small)
-    assert got.frequency_hz == small.frequency_hz
-    assert got.amplitude_vpp == pytest.approx(0.0123456789, rel=1e-12)
+def test_values_go_to_the_instruments_resolution_never_above_what_was_asked(sim, driver):
+    """The instrument keeps 1 µHz and 4 digits of volts: a read-back to 1e-6 of the value
+    asked failed on anything finer. Volts are cut toward zero, so the limits still hold."""
+    instrument, _ = sim
+    fine = GeneratorSettings(1234.5678912, 0.0123456789, offset_v=-0.0987654, output_on=True)
+    got = driver.apply(fine)
+    assert got == GeneratorSettings(1234.567891, 0.01234, offset_v=-0.09876, output_on=True)
+    assert instrument.output.vpp_into(50.0) == pytest.approx(0.01234, rel=1e-12)
+    assert driver.read_settings() == got  # the once-a-second check compares like for like
+    assert driver.apply(GeneratorSettings(3.5e6, 0.1, output_on=True)).amplitude_vpp == 0.1
     assert scpi_number(1.25e-5) == "1.25e-05"  # not '%f' (0.000013)
 
 
@@ -132,3 +137,94 @@ def test_reconnects_after_the_instrument_comes_back(sim, driver):
 def test_an_unreachable_address_says_so():
     with pytest.raises(InstrumentDisconnectedError, match="cannot reach"):
         Agilent33220A("TCPIP0::127.0.0.1::9::SOCKET", timeout_s=0.3).open()
+
+
+# --- the known state: everything that decides the output ---------------------------------
+
+BEHIND_OUR_BACK = [
+    ("OUTP:LOAD INF", "OUTP:LOAD"),
+    ("VOLT:UNIT VRMS", "VOLT:UNIT"),
+    ("FUNC SQU", "FUNC"),
+    ("BURS:MODE GAT", "BURS:MODE"),
+    ("AM:STAT ON", "AM:STAT"),
+    ("FM:STAT ON", "FM:STAT"),
+    ("SWE:STAT ON", "SWE:STAT"),
+    ("FUNC PULS;:PWM:STAT ON", "PWM:STAT"),
+]
+
+
+@pytest.mark.parametrize(("command", "named"), BEHIND_OUR_BACK, ids=[c for c, _ in BEHIND_OUR_BACK])
+def test_a_setting_changed_behind_helixlabs_back_is_an_error_with_the_output_off(
+    sim, driver, command, named
+):
+    """Set from the front panel or another program, each of these changed what reaches the RF
+    amplifier while the read-back (frequency, amplitude, offset, burst, output) still passed."""
+    instrument, _ = sim
+    driver.apply(V384_BURST)
+    instrument.execute(command)
+    assert instrument.output.output_on
+    with pytest.raises(InstrumentError, match=f"behind helixlab's back: .*{named}"):
+        driver.read_settings()
+    assert not instrument.output.output_on
+
+
+def test_the_audits_worst_case_is_caught_and_apply_restores_the_known_state(sim, driver):
+    """A gated square wave in Vrms into a high-Z setting: about 5 Vpp into the amplifier's
+    50 Ω while 0.1 Vpp sine was asked, 51× (the audit's case)."""
+    instrument, _ = sim
+    asked = GeneratorSettings(3.5e6, 0.1, output_on=True)
+    driver.apply(asked)
+    instrument.execute("OUTP:LOAD INF;:VOLT:UNIT VRMS;:FUNC SQU;:BURS:MODE GAT;:BURS:STAT ON")
+    instrument.execute("VOLT 5;:OUTP ON")  # 5 Vrms of a square wave, said into high Z
+    assert instrument.output.vpp_into(50.0) == pytest.approx(5.0)  # 50× the 0.1 Vpp asked
+    with pytest.raises(InstrumentError, match="behind helixlab's back"):
+        driver.read_settings()
+    assert driver.apply(asked) == asked
+    out = instrument.output
+    assert (out.function, out.burst_on, out.burst_mode, out.modulation) == (
+        "SIN",
+        False,
+        "TRIG",
+        "",
+    )
+    assert out.vpp_into(50.0) == pytest.approx(0.1)
+    assert instrument.execute("OUTP:LOAD?;:VOLT:UNIT?") == "+5.000000000000000E+01;VPP"
+
+
+def test_open_sets_every_setting_of_the_known_state(sim):
+    instrument, server = sim
+    instrument.execute("FUNC PULS;:PWM:STAT ON;:OUTP:LOAD INF;:VOLT:UNIT DBM")
+    generator = Agilent33220A(server.visa_resource, timeout_s=0.5)
+    generator.open()
+    try:
+        assert instrument.execute("FUNC?;:PWM:STAT?;:AM:STAT?;:SWE:STAT?;:VOLT:UNIT?") == (
+            "SIN;0;0;0;VPP"
+        )
+        assert generator.read_settings().output_on is False
+    finally:
+        generator.close()
+
+
+# --- the transport -------------------------------------------------------------------------
+
+
+def test_a_stale_answer_waiting_at_open_is_cleared(sim):
+    """An answer left from an earlier session (a query that timed out) would be read as the
+    next query's: *IDN? would read it and the instrument be refused."""
+    _, server = sim
+    server.leave_stale_answer("+3.500000000000000E+06")
+    generator = Agilent33220A(server.visa_resource, timeout_s=0.5)
+    assert generator.open().startswith("Agilent Technologies,33220A,")
+    generator.close()
+
+
+@pytest.mark.parametrize(
+    "resource",
+    ["USB0::0x0957::0x0407::MY44000001::INSTR", "TCPIP0::127.0.0.1::inst0::INSTR"],
+    ids=["USB, no such device", "VXI-11, refused"],
+)
+def test_every_transport_failure_at_open_is_an_instrument_error(resource):
+    """pyvisa-py says these with a ValueError (USB) and a ConnectionRefusedError (VXI-11's
+    portmapper): they escaped as tracebacks, and stopped the supervisor's making safe."""
+    with pytest.raises(InstrumentDisconnectedError, match="cannot reach the 33220A"):
+        Agilent33220A(resource, timeout_s=0.3).open()

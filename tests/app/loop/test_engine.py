@@ -269,6 +269,21 @@ def test_a_waveform_changed_behind_the_engines_back_in_acoustic_is_a_fault(engin
     assert not engine.rig.simulated_generator.output.output_on
 
 
+@pytest.mark.parametrize("command", ["FUNC SQU", "BURS:MODE GAT;:BURS:STAT ON", "OUTP:LOAD INF"])
+def test_a_setting_of_the_known_state_changed_in_acoustic_is_a_fault(engine, command):
+    """The amplitude, frequency and output still read back as set: before, ACOUSTIC went on."""
+    engine.submit(Start())
+    engine.step()
+    engine.submit(AcousticOn())
+    engine.step()
+    assert engine.mode == Mode.ACOUSTIC
+    engine.rig.simulated_generator.execute(command)
+    snapshots = [engine.step() for _ in range(31)]
+    assert snapshots[-1].mode == Mode.FAULT
+    assert "behind helixlab's back" in engine.fault
+    assert not engine.rig.simulated_generator.output.output_on
+
+
 def test_in_fault_a_generator_switched_on_goes_off_again_and_the_first_cause_stays(engine):
     engine.submit(EmergencyStop("test"))
     engine.step()
