@@ -76,11 +76,26 @@ class CoilsConfig(Model):
 
 
 class DaqConfig(Model):
+    """The coil output's stream. A new waveform reaches the outputs within lead + chunk (the
+    samples left unplayed when the next chunk is written, and that chunk); the lead must ride
+    through the writer's worst pause, or the card underflows. The writer is a thread of the
+    rig's process: it shares the GIL with the engine, whose longest pauses in the served rig
+    were 30-40 ms (the heartbeat's gaps in `make bench`). Unset, both follow the path to the
+    card: the local NI-DAQmx driver 2 and 30 ms (frame → coil under two frames at 30 fps, not
+    at 143 fps: check-rig says so); through a gRPC device server (two RPCs per chunk, and a
+    server that may share the machine) 10 and 60 ms."""
+
     device: str = "Dev1"
     rate_hz: Positive = 20_000.0
-    chunk_ms: Positive = 10.0
+    chunk_ms: Positive | None = None
+    lead_ms: Positive | None = None
     ramp_ms: Positive = 50.0
     range_v: Positive = 10.0
+
+    def stream_ms(self, through_grpc: bool) -> tuple[float, float]:
+        """(chunk, lead) in ms for this path to the card."""
+        chunk_ms, lead_ms = (10.0, 60.0) if through_grpc else (2.0, 30.0)
+        return self.chunk_ms or chunk_ms, self.lead_ms or lead_ms
 
 
 class GeneratorConfig(Model):
@@ -139,6 +154,10 @@ class CameraConfig(Model):
     width_px: Annotated[int, Field(gt=0)] = 576  # even: video encoders drop an odd column
     height_px: Annotated[int, Field(gt=0)] = 740
     fps: Annotated[float, Field(ge=0.1, le=1000)] = 30.0
+    # set with auto exposure and auto gain off (a brightness that changes mid-run moves the
+    # threshold); None: the simulated camera 2000 µs, a Basler keeps what it has
+    exposure_us: Annotated[float, Field(gt=0, le=1e6)] | None = None
+    gain_db: Annotated[float, Field(ge=0, le=48)] | None = None
     mm_per_px: Positive = 0.0317
     roi_xy: tuple[int, int, int, int] = (0, 0, 575, 284)  # x, y, width, height (0-based)
     roi_xz: tuple[int, int, int, int] = (0, 475, 575, 264)

@@ -26,6 +26,7 @@ from app.config import AcousticConfig
 from drivers.base import (
     TAU,
     BurstSettings,
+    CoilBringUp,
     CoilOutput,
     CoilWaveform,
     FunctionGenerator,
@@ -219,6 +220,9 @@ class GuardedCoilOutput:
     def check(self) -> None:
         self._inner.check()
 
+    def bring_up(self) -> CoilBringUp:
+        return self._inner.bring_up()
+
 
 class GuardedFunctionGenerator:
     """A function generator that refuses any setting beyond the transducer chain's limits."""
@@ -233,6 +237,13 @@ class GuardedFunctionGenerator:
 
     def read_settings(self) -> GeneratorSettings:
         return self._inner.read_settings()
+
+    @property
+    def identity(self) -> str:
+        return self._inner.identity
+
+    def error_queue(self) -> list[str]:
+        return self._inner.error_queue()
 
     def output_off(self) -> None:
         self._inner.output_off()

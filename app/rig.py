@@ -27,11 +27,11 @@ from app.limits import CoilLimits, GeneratorLimits, GuardedCoilOutput, GuardedFu
 from app.loop.field import AxisTrim, FieldSynthesis
 from app.loop.vision import VisionSettings, estimate
 from drivers.agilent33220a import Agilent33220A
-from drivers.base import Camera, CoilOutput, Region
+from drivers.base import Camera, CameraSettings, CoilOutput, Region
 from drivers.sensors import SENSORS
 from simulators.agilent33220a import Agilent33220A as SimulatedGenerator
 from simulators.agilent33220a import GeneratorOutput
-from simulators.camera import SimulatedCamera
+from simulators.camera import EXPOSURE_US, SimulatedCamera
 from simulators.coil_output import AmplifierModel, SimulatedCoilOutput
 from simulators.daqmx_grpc.device import MODELS as DEVICE_MODELS
 from simulators.daqmx_grpc.device import DeviceFault, SimulatedDaqmx, SteppedTime
@@ -204,6 +204,7 @@ class Rig:
     coils: GuardedCoilOutput
     generator: GuardedFunctionGenerator
     camera: Camera
+    camera_settings: CameraSettings  # what the camera accepted at open
     twin: Twin | None = None
     simulated_generator: SimulatedGenerator | None = None  # for fault injection
     simulated_coils: SimulatedCoilOutput | None = None  # for fault injection
@@ -251,40 +252,29 @@ def assemble(
             if twin is None:
                 raise AssertionError("a simulated DAQ device needs the twin")
             daqmx, feed, address = _simulated_daqmx(config, twin, opened)
-        output = _coil_output(config, twin, address, opened, after_coil_write)
+        output = make_coil_output(config, twin, address, opened, after_coil_write)
         coils = GuardedCoilOutput(output, coil_limits(config))
         simulated_generator = SimulatedGenerator() if config.generator.simulated else None
-        camera = _camera(config, twin, simulated_generator, feed, pace)
+        camera = make_camera(config, twin, simulated_generator, feed, pace)
+
+        # The generator and the camera are opened before the coil stream starts: their
+        # libraries' first imports (pyvisa-py's took the import lock and the GIL for over
+        # 100 ms) would otherwise hold the stream's writer off its lead.
+        generator = open_generator(config, simulated_generator, opened)
+        camera_settings = camera.open()
+        opened.callback(camera.close)
+
         _warm_up(config, twin, camera)
         coils.start()  # after the warm-up: from now on the stream must be fed on time
         opened.callback(coils.stop)
         if daqmx is not None:
             opened.callback(daqmx.run_free)  # before the stop: the ramp down plays without frames
-
-        resource = config.generator.visa_resource
-        if simulated_generator is not None:
-            # on loopback, for the real driver over pyvisa; nobody else may connect, and once
-            # the driver has, nothing listens
-            server = PrivateScpiServer(simulated_generator)
-            server.start()
-            opened.callback(server.stop)
-            resource = server.visa_resource
-        driver = Agilent33220A(
-            resource, load_ohm=config.generator.load_ohm, timeout_s=config.generator.timeout_s
-        )
-        driver.open()
-        opened.callback(driver.close)
-        generator = GuardedFunctionGenerator(driver, generator_limits(config))
-        generator.output_off()  # whatever it was left doing, it starts silent
-
-        camera.open()
-        opened.callback(camera.close)
         opened.callback(generator.output_off)  # closing runs backwards: the transducer first
     except BaseException:
         opened.close()
         raise
     return Rig(
-        config, coils, generator, camera, twin, simulated_generator,
+        config, coils, generator, camera, camera_settings, twin, simulated_generator,
         simulated_coils=output if isinstance(output, SimulatedCoilOutput) else None,
         simulated_daqmx=daqmx,
         simulated_camera=camera if isinstance(camera, SimulatedCamera) else None,
@@ -318,6 +308,28 @@ def _amplifiers(config: RigConfig) -> tuple[AmplifierModel, AmplifierModel, Ampl
     return x, y, z
 
 
+def open_generator(
+    config: RigConfig, simulated: SimulatedGenerator | None, opened: contextlib.ExitStack
+) -> GuardedFunctionGenerator:
+    """The generator, guarded by the limits, open and silent (closed by `opened`)."""
+    resource = config.generator.visa_resource
+    if simulated is not None:
+        # on loopback, for the real driver over pyvisa; nobody else may connect, and once the
+        # driver has, nothing listens
+        server = PrivateScpiServer(simulated)
+        server.start()
+        opened.callback(server.stop)
+        resource = server.visa_resource
+    driver = Agilent33220A(
+        resource, load_ohm=config.generator.load_ohm, timeout_s=config.generator.timeout_s
+    )
+    driver.open()
+    opened.callback(driver.close)
+    generator = GuardedFunctionGenerator(driver, generator_limits(config))
+    generator.output_off()  # whatever it was left doing, it starts silent
+    return generator
+
+
 def _simulated_daqmx(
     config: RigConfig, twin: Twin, opened: contextlib.ExitStack
 ) -> tuple[SimulatedDaqmx, TwinFeed, str]:
@@ -340,26 +352,28 @@ def _simulated_daqmx(
         [f"{d.device}/{a.daq_channel}" for a in c.axes],
         _amplifiers(config),
         frame_period_s=1.0 / config.camera.fps,
-        block_s=d.chunk_ms * MM,
+        block_s=d.stream_ms(through_grpc=True)[0] * MM,
         faults=[(f.at_s, DeviceFault(f.fault), f.channel, f.value_v) for f in c.faults],
     )
     return daqmx, feed, server.address
 
 
-def _coil_output(
+def make_coil_output(
     config: RigConfig,
     twin: Twin | None,
     grpc_address: str,
     opened: contextlib.ExitStack,
     after_write: Callable[[], None] | None,
 ) -> CoilOutput:
+    """The coil output the configuration names, not started (`opened` closes what it needs)."""
     d, c = config.daq, config.coils
     if c.simulated and c.backend == "model":
         if twin is None:
             raise AssertionError("a simulated coil output needs the twin")
+        chunk_ms, lead_ms = d.stream_ms(through_grpc=False)  # as the lab's local driver
         return SimulatedCoilOutput(
-            twin, _amplifiers(config), rate_hz=d.rate_hz, chunk_s=d.chunk_ms * MM,
-            ramp_s=d.ramp_ms * MM, range_v=d.range_v,
+            twin, _amplifiers(config), rate_hz=d.rate_hz, chunk_s=chunk_ms * MM,
+            lead_s=lead_ms * MM, ramp_s=d.ramp_ms * MM, range_v=d.range_v,
         )  # fmt: skip
     from drivers.nidaq import NidaqCoilOutput, grpc_session  # nidaqmx: not in every rig
 
@@ -373,24 +387,27 @@ def _coil_output(
         options, close_channel = grpc_session(grpc_address)
         opened.callback(close_channel)
         settings["grpc_options"] = options
+    chunk_ms, lead_ms = d.stream_ms(through_grpc=bool(grpc_address))
     return NidaqCoilOutput(
         d.device,
         [a.daq_channel for a in c.axes],
         rate_hz=d.rate_hz,
-        chunk_s=d.chunk_ms * MM,
+        chunk_s=chunk_ms * MM,
+        lead_s=lead_ms * MM,
         ramp_s=d.ramp_ms * MM,
         range_v=d.range_v,
         **settings,
     )
 
 
-def _camera(
+def make_camera(
     config: RigConfig,
     twin: Twin | None,
     generator: SimulatedGenerator | None,
     coil_feed: TwinFeed | None,
     pace: Callable[[float], float] | None,
 ) -> Camera:
+    """The camera the configuration names, not opened."""
     c = config.camera
     if c.backend == "opencv":
         from drivers.opencv_camera import OpenCVCamera
@@ -403,7 +420,7 @@ def _camera(
         x, y = c.sensor_offset_px
         return BaslerCamera(
             serial, width_px=c.width_px, height_px=c.height_px, offset_x_px=x, offset_y_px=y,
-            fps=c.fps,
+            fps=c.fps, exposure_us=c.exposure_us, gain_db=c.gain_db,
         )  # fmt: skip
     if twin is None:
         raise AssertionError("a simulated camera needs the twin")
@@ -417,6 +434,7 @@ def _camera(
         pace=pace,
         sensor=None if c.model == "generic" else SENSORS[c.model],
         sensor_offset_px=c.sensor_offset_px,
+        exposure_us=EXPOSURE_US if c.exposure_us is None else c.exposure_us,
     )
 
 

@@ -185,18 +185,23 @@ class Agilent33220A:
         The setting and the first error query travel as one message: one round trip, and no
         write-then-query stall behind TCP's delayed acknowledgement (~40 ms). The queue is
         then drained."""
-        answer = self._query(f"{command};:SYST:ERR?")
+        first = _error(self._query(f"{command};:SYST:ERR?"))
+        if first is None:
+            return
+        errors = [first, *self.error_queue()]
+        if not command.startswith("OUTP OFF"):
+            self._send("OUTP OFF")
+        raise InstrumentError(f"33220A refused {command!r}: {'; '.join(errors)}")
+
+    def error_queue(self) -> list[str]:
+        """What the instrument's error queue holds, drained (empty when all is well)."""
         errors = []
         for _ in range(32):  # the queue holds 20; more means it keeps erring
-            code, _, message = answer.partition(",")
-            if int(code) == 0:
+            error = _error(self._query("SYST:ERR?"))
+            if error is None:
                 break
-            errors.append(f"{int(code)},{message.strip()}")
-            answer = self._query("SYST:ERR?")
-        if errors:
-            if not command.startswith("OUTP OFF"):
-                self._send("OUTP OFF")
-            raise InstrumentError(f"33220A refused {command!r}: {'; '.join(errors)}")
+            errors.append(error)
+        return errors
 
     # --- settings -----------------------------------------------------------------------
 
@@ -327,6 +332,16 @@ def _clear(session: pyvisa.resources.MessageBasedResource) -> None:
     except VisaIOError as error:
         if error.error_code != constants.StatusCode.error_nonsupported_operation:
             raise
+
+
+def _error(answer: str) -> str | None:
+    """A `SYST:ERR?` answer as "code,message", or None for 0 (no error)."""
+    code, _, message = answer.partition(",")
+    try:
+        number = int(code)
+    except ValueError:
+        raise InstrumentError(f"33220A answered SYST:ERR? with {answer!r}") from None
+    return None if number == 0 else f"{number},{message.strip()}"
 
 
 def _said(error: Exception) -> str:

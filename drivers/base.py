@@ -183,6 +183,27 @@ class CoilOutput(Protocol):
         nothing, and nothing changes: how a loop that writes nothing still watches it."""
         ...
 
+    def bring_up(self) -> CoilBringUp:
+        """What the started output set up, as the device reports it (for `check-rig`)."""
+        ...
+
+
+@dataclass(frozen=True)
+class CoilBringUp:
+    """A started coil output's stream, as the device made it."""
+
+    path: str  # what the samples go through ("NI-DAQmx, Dev1", "simulated model", …)
+    device: str  # what the device says it is ("PCIe-6738"; the model's name)
+    rate_hz_asked: float
+    rate_hz: float  # the sample clock's rate, read back
+    host_buffer_samples: int  # per channel
+    onboard_fifo_samples: int | None  # per channel; None where there is none
+    lead_samples: int
+    chunk_samples: int
+    update_latency_s: float
+    enable_line: str  # "" not wired
+    watchdog_armed: bool
+
 
 # --- function generator -----------------------------------------------------------------
 
@@ -243,6 +264,11 @@ class GeneratorSettings:
 
 
 class FunctionGenerator(Protocol):
+    @property
+    def identity(self) -> str:
+        """What it answered to *IDN?."""
+        ...
+
     def apply(self, settings: GeneratorSettings) -> GeneratorSettings:
         """Make `settings` the generator's state; return what it reads back."""
         ...
@@ -251,6 +277,10 @@ class FunctionGenerator(Protocol):
 
     def output_off(self) -> None:
         """Switch the output off. Always allowed, never refused."""
+        ...
+
+    def error_queue(self) -> list[str]:
+        """The instrument's error queue, drained."""
         ...
 
     def close(self) -> None: ...
@@ -288,11 +318,25 @@ class Region:
 
 @dataclass(frozen=True)
 class CameraSettings:
-    """What the camera accepted (read back after opening)."""
+    """What the camera accepted (read back after opening); `fps` is the rate it will run at
+    (an exposure longer than the frame period, a slow link, cap what was asked)."""
 
     width_px: int
     height_px: int
     fps: float
+    exposure_us: float | None = None  # None: not known (a webcam, a file)
+    gain_db: float | None = None
+
+
+def check_frame_rate(asked_fps: float, resulting_fps: float, exposure_us: float | None) -> None:
+    """InstrumentError when the camera would run slower than asked: the loop's gains, the
+    recording and the velocities all assume the configured rate."""
+    if resulting_fps < 0.99 * asked_fps:
+        why = "" if exposure_us is None else f" with an exposure of {exposure_us:g} µs"
+        raise InstrumentError(
+            f"the camera runs at {resulting_fps:.4g} fps{why}, not the {asked_fps:g} fps "
+            "configured: shorten the exposure, or lower [camera] fps"
+        )
 
 
 class Camera(Protocol):

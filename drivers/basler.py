@@ -1,9 +1,19 @@
 """Basler cameras (the lab's acA2440-75um, USB3) through pypylon, Basler's official binding.
 
-Mono8 pixels; an optional region of interest (a smaller region allows more than 75 fps) and
-frame rate; every value is read back after setting, since the camera rounds to its increments.
+Mono8 pixels; an optional region of interest (a smaller region allows more than 75 fps; the
+sensor's centring switched off so the offsets hold) and frame rate; exposure and gain set by
+hand, their auto modes off (a brightness that changes mid-run moves the vision's threshold).
+Every value is read back after setting: sizes round to the camera's increments, an offset the
+camera cannot take exactly is refused (it would move every position), and the rate reported is
+the camera's resulting frame rate — `AcquisitionFrameRate` is only an upper limit, which the
+exposure or the link can undercut — refused when it is below the one asked.
+
 Frames keep the camera's own block ID, so a dropped frame shows as a gap in the numbers, and
-its hardware timestamp (in ticks of `timestamp_tick_s`) where the camera has one.
+its hardware timestamp in ticks of the camera's own tick frequency where it reports one (GigE),
+else of `timestamp_tick_s` (USB3 cameras count nanoseconds). An incomplete frame (a USB3 packet
+lost) is counted in `incomplete_frames` and skipped, not a fault. A camera whose configuration
+fails is closed again. Features are looked up by their SFNC 2 name (USB3) and then by their
+older `…Abs` name (GigE, pylon's emulator).
 
 Without a camera, pylon's emulator stands in: set PYLON_CAMEMU=1 (the number of emulated
 cameras) before the first import of pypylon.
@@ -22,6 +32,7 @@ from drivers.base import (
     InstrumentDisconnectedError,
     InstrumentError,
     InstrumentTimeoutError,
+    check_frame_rate,
 )
 
 try:  # pypylon is an optional extra: `pip install helixlab[basler]`
@@ -43,6 +54,7 @@ class BaslerCamera:
         offset_y_px: int = 0,
         fps: float | None = None,
         exposure_us: float | None = None,
+        gain_db: float | None = None,
         timestamp_tick_s: float = 1e-9,  # USB3 cameras count nanoseconds
     ) -> None:
         if pylon is None:
@@ -50,8 +62,9 @@ class BaslerCamera:
                 "pypylon is not installed: install helixlab[basler] for Basler cameras"
             )
         self.serial = serial
-        self.settings = (width_px, height_px, offset_x_px, offset_y_px, fps, exposure_us)
+        self.settings = (width_px, height_px, offset_x_px, offset_y_px, fps, exposure_us, gain_db)
         self.timestamp_tick_s = timestamp_tick_s
+        self.incomplete_frames = 0
         self._camera: Any = None
         self._first_stamp: int | None = None
         self._opened_at_s = 0.0
@@ -62,60 +75,100 @@ class BaslerCamera:
         chosen = [d for d in devices if self.serial in (None, d.GetSerialNumber())]
         if not chosen:
             found = ", ".join(f"{d.GetModelName()} {d.GetSerialNumber()}" for d in devices)
-            raise InstrumentDisconnectedError(
-                f"no Basler camera with serial {self.serial!r} (found: {found or 'none'})"
-            )
+            which = "" if self.serial is None else f" with serial {self.serial!r}"
+            raise InstrumentDisconnectedError(f"no Basler camera{which} (found: {found or 'none'})")
         try:
             camera = pylon.InstantCamera(factory.CreateDevice(chosen[0]))
             camera.Open()
-            self._configure(camera)
-            camera.StartGrabbing(pylon.GrabStrategy_OneByOne)
         except genicam.GenericException as error:
             raise InstrumentError(f"cannot open the Basler camera: {error}") from error
+        try:
+            accepted = self._configure(camera)
+            camera.StartGrabbing(pylon.GrabStrategy_OneByOne)
+        except (genicam.GenericException, InstrumentError) as error:
+            camera.Close()  # or the next open finds it held
+            if isinstance(error, InstrumentError):
+                raise
+            raise InstrumentError(f"cannot configure the Basler camera: {error}") from error
         self._camera = camera
         self._first_stamp = None
         self._opened_at_s = time.monotonic()
-        return CameraSettings(
-            width_px=int(camera.Width.Value),
-            height_px=int(camera.Height.Value),
-            fps=float(camera.AcquisitionFrameRate.Value),
-        )
+        return accepted
 
-    def _configure(self, camera: Any) -> None:
-        width, height, offset_x, offset_y, fps, exposure_us = self.settings
+    def _configure(self, camera: Any) -> CameraSettings:
+        """Everything set, then read back: what the camera accepted."""
+        width, height, offset_x, offset_y, fps, exposure_us, gain_db = self.settings
         camera.PixelFormat.Value = "Mono8"
+        for centring in ("CenterX", "CenterY"):  # centred, the sensor ignores the offsets
+            if _has(camera, centring):
+                getattr(camera, centring).Value = False
         camera.OffsetX.Value = 0  # so any width fits before the offset is set
         camera.OffsetY.Value = 0
         if width is not None:
             camera.Width.Value = _to_increment(camera.Width, width)
         if height is not None:
             camera.Height.Value = _to_increment(camera.Height, height)
-        camera.OffsetX.Value = _to_increment(camera.OffsetX, offset_x)
-        camera.OffsetY.Value = _to_increment(camera.OffsetY, offset_y)
+        for name, asked in (("OffsetX", offset_x), ("OffsetY", offset_y)):
+            node = getattr(camera, name)
+            node.Value = _to_increment(node, asked)
+            if int(node.Value) != asked:
+                raise InstrumentError(
+                    f"the Basler camera cannot take {name} {asked} (it takes {int(node.Value)} "
+                    f"in steps of {int(node.Inc)}): set [camera] sensor_offset_px to one it takes"
+                )
+        for auto in ("ExposureAuto", "GainAuto"):
+            if _has(camera, auto):
+                getattr(camera, auto).Value = "Off"
+        exposure = _feature(camera, "ExposureTime", "ExposureTimeAbs")
+        if exposure_us is not None:
+            exposure.Value = float(exposure_us)
+        gain = _feature(camera, "Gain", "GainAbs")
+        if gain_db is not None:
+            gain.Value = float(gain_db)
         if fps is not None:
             camera.AcquisitionFrameRateEnable.Value = True
-            camera.AcquisitionFrameRate.Value = float(fps)
-        if exposure_us is not None:
-            camera.ExposureTime.Value = float(exposure_us)
+            _feature(camera, "AcquisitionFrameRate", "AcquisitionFrameRateAbs").Value = float(fps)
+        tick = _feature(camera, "GevTimestampTickFrequency", "TimestampTickFrequency", need=False)
+        if tick is not None and int(tick.Value) > 0:
+            self.timestamp_tick_s = 1.0 / int(tick.Value)
+        resulting_fps = float(_feature(camera, "ResultingFrameRate", "ResultingFrameRateAbs").Value)
+        accepted = CameraSettings(
+            width_px=int(camera.Width.Value),
+            height_px=int(camera.Height.Value),
+            fps=resulting_fps,
+            exposure_us=float(exposure.Value),
+            gain_db=float(gain.Value),
+        )
+        if fps is not None:
+            check_frame_rate(fps, resulting_fps, accepted.exposure_us)
+        return accepted
 
     def grab(self, timeout_s: float = 1.0) -> Frame:
+        """The next whole frame within `timeout_s` (incomplete ones are counted and skipped)."""
         if self._camera is None:
             raise InstrumentError("grab on a closed camera; open it first")
-        try:
-            result = self._camera.RetrieveResult(
-                max(1, round(timeout_s * 1000)), pylon.TimeoutHandling_Return
-            )
-        except genicam.GenericException as error:
-            raise InstrumentDisconnectedError(f"lost the Basler camera: {error}") from error
-        if not result.IsValid():
-            raise InstrumentTimeoutError(f"no frame from the Basler camera in {timeout_s} s")
-        try:
-            if not result.GrabSucceeded():
-                raise InstrumentError(f"Basler grab failed: {result.GetErrorDescription()}")
-            image = np.array(result.Array, dtype=np.uint8, copy=True)
-            number, stamp = int(result.GetBlockID()), int(result.TimeStamp)
-        finally:
-            result.Release()
+        deadline_s = time.monotonic() + timeout_s
+        while True:
+            left_ms = max(1, round((deadline_s - time.monotonic()) * 1000))
+            try:
+                result = self._camera.RetrieveResult(left_ms, pylon.TimeoutHandling_Return)
+            except genicam.GenericException as error:
+                raise InstrumentDisconnectedError(f"lost the Basler camera: {error}") from error
+            if not result.IsValid():
+                raise InstrumentTimeoutError(f"no frame from the Basler camera in {timeout_s} s")
+            try:
+                if result.GrabSucceeded():
+                    image = np.array(result.Array, dtype=np.uint8, copy=True)
+                    number, stamp = int(result.GetBlockID()), int(result.TimeStamp)
+                    break
+                self.incomplete_frames += 1  # e.g. a USB3 packet lost: the next one will do
+            finally:
+                result.Release()
+            if time.monotonic() >= deadline_s:
+                raise InstrumentTimeoutError(
+                    f"no whole frame from the Basler camera in {timeout_s} s "
+                    f"({self.incomplete_frames} incomplete so far)"
+                )
         if self._first_stamp is None:
             self._first_stamp = stamp  # 0: a camera (or the emulator) without a clock
         if self._first_stamp:
@@ -129,6 +182,24 @@ class BaslerCamera:
         if camera is not None:
             camera.StopGrabbing()
             camera.Close()
+
+
+def _has(camera: Any, name: str) -> bool:
+    """Whether the camera has this feature and it can be used now."""
+    try:
+        return bool(genicam.IsAvailable(getattr(camera, name)))
+    except (AttributeError, genicam.GenericException):
+        return False
+
+
+def _feature(camera: Any, *names: str, need: bool = True) -> Any:
+    """The first of `names` the camera has (SFNC 2 first, then the older `…Abs`)."""
+    for name in names:
+        if _has(camera, name):
+            return getattr(camera, name)
+    if need:
+        raise InstrumentError(f"the Basler camera has none of {', '.join(names)}")
+    return None
 
 
 def _to_increment(node: Any, value: int) -> int:

@@ -2,15 +2,29 @@
 
 One task, three analog output channels (±10 V) feeding the coil amplifiers' set-point inputs,
 hardware-timed and continuous, with regeneration off: a background thread computes short
-chunks of the three sines and writes them as the device consumes them. The buffer holds two
-chunks, so a write blocks until one has played; a new waveform therefore reaches the outputs
-within three chunks (the one playing, the one queued, the one being written) — the reported
-`update_latency_s`. `zero()` and `stop()` ramp the outputs down; `stop()` and every error path
-end with an on-demand write of 0 V to all three channels, so the coils are never left driven.
+chunks of the three sines and writes them as the device consumes them.
+
+How far ahead of the output the samples are is set by the writer, not left to the buffers:
+with regeneration off a card moves samples from the host buffer into its onboard FIFO whenever
+the FIFO is less than full (NI's default data transfer condition), so a blocking write alone
+would keep host buffer + FIFO ahead — on an X Series card thousands of samples, many camera
+frames. The writer reads the samples generated (`total_samp_per_chan_generated`) and writes the
+next chunk only once at most `lead` samples are left unplayed, so a new waveform reaches the
+outputs within `lead + chunk` samples wherever they wait: the reported `update_latency_s`. The
+host buffer is sized explicitly (lead + chunk) and the sample rate the card's clock divider
+actually made is read back and used.
+
+`zero()` and `stop()` ramp the outputs down; `stop()` waits until the card has generated the
+ramp's last sample (zeros keep streaming behind it, so the card never runs dry), then stops the
+task; it and every error path end with an on-demand write of 0 V to all three channels, so the
+coils are never left driven.
 
 Where the amplifiers' Enable input is wired to a digital line, it is high only while the output
 streams; a DAQmx watchdog timer (where the card has one), reset after the streamed chunks, drives
-it low by itself if the program stops, whatever stopped it.
+it low by itself if the program stops, whatever stopped it. A timer that expired (the stream
+silent for its timeout) or a reset that failed is a fault of the coil output (`check()` raises
+it, as it raises a stopped stream): the amplifiers are disabled, and the engine must not steer
+on.
 """
 
 from __future__ import annotations
@@ -32,7 +46,13 @@ from nidaqmx.stream_writers import AnalogMultiChannelWriter
 from nidaqmx.system.watchdog import DOExpirationState, WatchdogTask
 from numpy.typing import NDArray
 
-from drivers.base import CoilWaveform, InstrumentError, PhaseContinuousSines, coil_output_stopped
+from drivers.base import (
+    CoilBringUp,
+    CoilWaveform,
+    InstrumentError,
+    PhaseContinuousSines,
+    coil_output_stopped,
+)
 
 INSTALL_HINT = (
     "NI-DAQmx is not installed on this computer. Install NI's NI-DAQmx driver to drive the "
@@ -124,6 +144,7 @@ class EnableLine:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.watchdog = False
+        self.lapsed: str | None = None  # why the timer could no longer be reset
 
     def enable(self) -> None:
         """The line's task made, the watchdog armed, then the line high (a crash in between
@@ -147,17 +168,31 @@ class EnableLine:
         self._task.write(True, auto_start=True)
 
     def streamed(self) -> None:
-        """A chunk reached the device (called by the stream; no I/O)."""
+        """The stream is alive: a chunk reached the device, or the device answered how far it
+        has played (called by the stream; no I/O)."""
         self._streamed_s = time.monotonic()
 
     def _reset(self) -> None:
+        """Every quarter of the timeout while the stream is alive; while it is silent, not at
+        all, so that a silence as long as the timeout expires the timer (the line drops; the
+        card's `expired` is what `check` reads). A reset that fails is kept for `check`."""
         while not self._stop.wait(self.timeout_s / 4):
             if time.monotonic() - self._streamed_s > self.timeout_s / 2:
-                return  # the stream has stopped: the timer expires, the line drops
+                continue
             try:
                 self._watchdog.reset_timer()
-            except nidaqmx.errors.Error:
+            except nidaqmx.errors.Error as error:
+                self.lapsed = f"the watchdog timer on {self.line} could not be reset: {error}"
                 return
+
+    def check(self) -> None:
+        """InstrumentError if the Enable line is (or is about to be) low while streaming."""
+        if self.lapsed is not None:
+            raise InstrumentError(self.lapsed)
+        if self._watchdog is not None and self._watchdog.expired:
+            raise InstrumentError(
+                f"the watchdog timer on {self.line} expired: the amplifiers are disabled"
+            )
 
     def disable(self) -> None:
         """Line low, then the watchdog ended (each tried whatever the other did)."""
@@ -183,7 +218,8 @@ class NidaqCoilOutput:
         channels: Sequence[str] = ("ao0", "ao1", "ao2"),
         *,
         rate_hz: float = 20_000.0,
-        chunk_s: float = 0.01,
+        chunk_s: float = 0.002,
+        lead_s: float = 0.030,
         ramp_s: float = 0.05,
         range_v: float = 10.0,
         grpc_options: nidaqmx.GrpcSessionOptions | None = None,
@@ -199,8 +235,14 @@ class NidaqCoilOutput:
         if len(channels) != 3:
             raise ValueError(f"the coil output needs three channels, got {list(channels)}")
         self.physical_channels = [f"{device}/{c}" for c in channels]
-        self.rate_hz = rate_hz
+        through = " through a gRPC device server" if grpc_options else ""
+        self.path = f"NI-DAQmx, {device}{through}"
+        self._device = functools.partial(nidaqmx.system.Device, device, grpc_options=grpc_options)
+        self.rate_hz_asked = rate_hz
+        self.rate_hz = rate_hz  # as asked; once started, as the card's clock made it
         self.chunk_samples = max(2, round(chunk_s * rate_hz))
+        self.lead_samples = max(self.chunk_samples, round(lead_s * rate_hz))
+        self.onboard_samples: int | None = None  # the card's FIFO, per channel, once started
         self.ramp_s = ramp_s
         self.ramp_samples = max(1, round(ramp_s * rate_hz))
         self.range_v = range_v
@@ -222,7 +264,7 @@ class NidaqCoilOutput:
         self._sines = PhaseContinuousSines()
         self._requested = CoilWaveform()
         self._ramp_start_sample: int | None = None
-        self._next_sample = 0
+        self._next_sample = 0  # samples per channel computed (and written)
         self._task: Any = None
         self._writer: Any = None
         self._thread: threading.Thread | None = None
@@ -230,8 +272,15 @@ class NidaqCoilOutput:
         self._fault: BaseException | None = None
 
     @property
+    def buffer_samples(self) -> int:
+        """The host buffer, per channel: the lead and the chunk written on top of it."""
+        return self.lead_samples + self.chunk_samples
+
+    @property
     def update_latency_s(self) -> float:
-        return 3 * self.chunk_samples / self.rate_hz
+        """How late a new waveform can reach the outputs: the samples left unplayed when the
+        next chunk is written, and that chunk."""
+        return (self.lead_samples + self.chunk_samples) / self.rate_hz
 
     @property
     def waveform(self) -> CoilWaveform:
@@ -256,11 +305,14 @@ class NidaqCoilOutput:
             task.timing.cfg_samp_clk_timing(
                 self.rate_hz,
                 sample_mode=AcquisitionType.CONTINUOUS,
-                samps_per_chan=2 * self.chunk_samples,
+                samps_per_chan=self.buffer_samples,
             )
+            self.rate_hz = task.timing.samp_clk_rate  # the divider's rate, not the one asked
             task.out_stream.regen_mode = RegenerationMode.DONT_ALLOW_REGENERATION
+            task.out_stream.output_buf_size = self.buffer_samples
+            self.onboard_samples = task.out_stream.output_onbrd_buf_size
             self._writer = self._writer_factory(task.out_stream, auto_start=False)
-            for _ in range(2):  # fill the buffer before the clock starts
+            while self._next_sample < self.lead_samples:  # the lead, before the clock starts
                 self._writer.write_many_sample(self._next_chunk(), timeout=self._timeout_s)
             if self.enable_line is not None:  # before the clock: the set-points are still 0 V
                 self.enable_line.enable()
@@ -288,14 +340,33 @@ class NidaqCoilOutput:
             self._requested = CoilWaveform()
 
     def check(self) -> None:
+        """The stream's fault, or the Enable line's watchdog lapsed or expired."""
         self._raise_fault()
+        if self.enable_line is not None and self._task is not None:
+            try:
+                self.enable_line.check()
+            except nidaqmx.errors.Error as error:
+                raise InstrumentError(f"cannot read the watchdog timer: {error}") from error
+
+    def bring_up(self) -> CoilBringUp:
+        line = self.enable_line
+        try:
+            product = str(self._device().product_type)
+        except nidaqmx.errors.Error as error:
+            raise InstrumentError(f"cannot read the DAQ device's type: {error}") from error
+        return CoilBringUp(
+            self.path, product, self.rate_hz_asked, self.rate_hz, self.buffer_samples,
+            self.onboard_samples, self.lead_samples, self.chunk_samples, self.update_latency_s,
+            "" if line is None else line.line, line is not None and line.watchdog,
+        )  # fmt: skip
 
     def stop(self) -> None:
+        """Ramp down, play the ramp out, then stop and write 0 V."""
         if self._task is None:
             return
         if self._thread is not None and self._fault is None:
             self.zero()
-            self._wait_for_ramp()
+            self._wait_until_generated(self._wait_for_ramp())  # zeros stream behind it
             self._running.clear()
             self._thread.join(timeout=5 * self.update_latency_s + self.ramp_s + 1.0)
         self._shut_down()
@@ -306,9 +377,35 @@ class NidaqCoilOutput:
     def _timeout_s(self) -> float:
         return 10 * self.chunk_samples / self.rate_hz + 1.0
 
+    def _generated(self) -> int:
+        return int(self._task.out_stream.total_samp_per_chan_generated)
+
+    def _wait_for_lead(self) -> None:
+        """Until at most `lead_samples` written samples are left unplayed."""
+        while self._running.is_set():
+            unplayed = self._next_sample - self._generated()
+            if self.enable_line is not None:
+                self.enable_line.streamed()
+            if unplayed <= self.lead_samples:
+                return
+            time.sleep((unplayed - self.lead_samples) / self.rate_hz)
+
+    def _wait_until_generated(self, sample: int) -> None:
+        """Until the card has generated `sample` (the stream keeps it fed meanwhile), or the
+        stream has failed (and its task is gone: the zero write follows)."""
+        task = self._task
+        deadline = time.monotonic() + self.update_latency_s + 1.0
+        with contextlib.suppress(nidaqmx.errors.Error):
+            while time.monotonic() < deadline and self._task is task and self._fault is None:
+                left = sample - int(task.out_stream.total_samp_per_chan_generated)
+                if left <= 0:
+                    return
+                time.sleep(max(0.0005, left / self.rate_hz))
+
     def _stream(self) -> None:
         while self._running.is_set():
             try:
+                self._wait_for_lead()
                 self._writer.write_many_sample(self._next_chunk(), timeout=self._timeout_s)
                 if self.enable_line is not None:
                     self.enable_line.streamed()
@@ -338,14 +435,15 @@ class NidaqCoilOutput:
             self._next_sample = n0 + self.chunk_samples
         return np.ascontiguousarray(data)
 
-    def _wait_for_ramp(self) -> None:
-        """Until the ramp has been written (then the buffer plays it out before stop)."""
+    def _wait_for_ramp(self) -> int:
+        """Until the ramp has been written; the sample from which only zeros follow."""
         deadline = time.monotonic() + self.ramp_s + 5 * self.update_latency_s + 1.0
         while time.monotonic() < deadline and self._fault is None:
             with self._lock:
                 if self._ramp_start_sample is None and self._sines.waveform.is_zero:
-                    return
+                    return self._next_sample
             time.sleep(0.002)
+        return self._next_sample
 
     # --- failures --------------------------------------------------------------------------
 

@@ -24,6 +24,7 @@ from drivers.base import (
     InstrumentDisconnectedError,
     InstrumentError,
     InstrumentTimeoutError,
+    check_frame_rate,
 )
 from drivers.sensors import Sensor
 from simulators.renderer import (
@@ -39,6 +40,7 @@ from simulators.sensor_noise import SensorNoise
 from simulators.twin.twin import Twin
 
 BUFFER_FRAMES = 10  # pylon's MaxNumBuffer default: frames held for a reader that is late
+EXPOSURE_US = 2000.0  # unless configured: short enough for 143 fps, long enough for the light
 
 
 class SimulatedCamera:
@@ -56,9 +58,12 @@ class SimulatedCamera:
         pace: Callable[[float], float] | None = None,
         sensor: Sensor | None = None,
         sensor_offset_px: tuple[int, int] = (0, 0),
+        exposure_us: float = EXPOSURE_US,
     ) -> None:
         """`sensor`: the camera model whose readout limits the image and the rate (the image
-        read from `sensor_offset_px` on it); refused at `open`, as the camera would."""
+        read from `sensor_offset_px` on it); refused at `open`, as the camera would. A frame
+        takes its exposure at least: an exposure longer than the frame period caps the rate,
+        and `open` refuses a rate below the one asked, as the driver of a real one does."""
         if not fps > 0:
             raise ValueError(f"frame rate must be positive, got {fps}")
         self.sensor = sensor
@@ -67,6 +72,7 @@ class SimulatedCamera:
         self.layout = layout or CameraLayout()
         self.style = style or RenderStyle()
         self.fps = fps
+        self.exposure_us = exposure_us
         self._rng = np.random.default_rng(seed)
         self._noise: SensorNoise | None = None  # drawn at the first frame
         self._before_frame = before_frame
@@ -87,8 +93,12 @@ class SimulatedCamera:
             why = self.sensor.problem(*size, self.sensor_offset_px, self.fps)
             if why is not None:
                 raise InstrumentError(f"the simulated camera cannot: {why}")
+        resulting_fps = min(self.fps, 1e6 / self.exposure_us)
+        check_frame_rate(self.fps, resulting_fps, self.exposure_us)
         self._open = True
-        return CameraSettings(self.layout.width_px, self.layout.height_px, self.fps)
+        return CameraSettings(
+            self.layout.width_px, self.layout.height_px, resulting_fps, self.exposure_us, 0.0
+        )
 
     def close(self) -> None:
         self._open = False

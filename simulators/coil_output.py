@@ -3,7 +3,7 @@ as the twin feels them.
 
 It implements the same `CoilOutput` protocol as `drivers.nidaq.NidaqCoilOutput` and fails the
 way it does: the same checks (three channels, ±10 V, the device's sample-rate range), the same
-latency (three chunks) and, when faults are injected, the same `InstrumentError`s carrying the
+latency (lead + chunk) and, when faults are injected, the same `InstrumentError`s carrying the
 real `nidaqmx` error types. A waveform takes effect in the twin one latency after `apply`,
 continuing each carrier's phase exactly as the hardware stream does.
 
@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 from drivers.base import (
     TAU,
     AxisSine,
+    CoilBringUp,
     CoilWaveform,
     InstrumentError,
     PhaseContinuousSines,
@@ -92,7 +93,8 @@ class SimulatedCoilOutput:
         *,
         channels: int = 3,
         rate_hz: float = 20_000.0,
-        chunk_s: float = 0.01,
+        chunk_s: float = 0.002,
+        lead_s: float = 0.030,
         ramp_s: float = 0.05,
         range_v: float = 10.0,
         max_rate_hz: float = 333_000.0,
@@ -102,6 +104,7 @@ class SimulatedCoilOutput:
         self.channels = channels
         self.rate_hz = rate_hz
         self.chunk_samples = max(2, round(chunk_s * rate_hz))
+        self.lead_samples = max(self.chunk_samples, round(lead_s * rate_hz))
         self.ramp_s = ramp_s
         self.range_v = range_v
         self.max_rate_hz = max_rate_hz
@@ -114,7 +117,15 @@ class SimulatedCoilOutput:
 
     @property
     def update_latency_s(self) -> float:
-        return 3 * self.chunk_samples / self.rate_hz
+        return (self.lead_samples + self.chunk_samples) / self.rate_hz
+
+    def bring_up(self) -> CoilBringUp:
+        return CoilBringUp(
+            "simulated model (in the rig's process)", "Maxon ADS 50/5 model ×3",
+            self.rate_hz, self.rate_hz,
+            self.lead_samples + self.chunk_samples, None, self.lead_samples,
+            self.chunk_samples, self.update_latency_s, "", False,
+        )  # fmt: skip
 
     @property
     def waveform(self) -> CoilWaveform:

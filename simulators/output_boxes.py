@@ -22,13 +22,14 @@ class OutputBoxes:
         self.generator = Agilent33220A()
         self.scpi = ScpiServer(self.generator, port=0).start()
 
-    def rig_toml(self, chunk_ms: float = 40.0) -> str:
+    def rig_toml(self, chunk_ms: float = 20.0, lead_ms: float = 100.0) -> str:
         """A rig configuration's sections that drive these boxes (the camera stays simulated).
-        40 ms chunks: the device plays 80 ms ahead, slack for a busy machine."""
+        The writer keeps 100 ms unplayed: slack for a busy machine (the device is a process of
+        its own, on the wall clock)."""
         return (
             f'[coils]\nsimulated = false\ngrpc_address = "{self.daqmx_server.address}"\n'
             f'enable_line = "{ENABLE_LINE.removeprefix("Dev1/")}"\n\n'
-            f"[daq]\nchunk_ms = {chunk_ms}\n\n"
+            f"[daq]\nchunk_ms = {chunk_ms}\nlead_ms = {lead_ms}\n\n"
             f'[generator]\nsimulated = false\nvisa_resource = "{self.scpi.visa_resource}"\n'
         )
 

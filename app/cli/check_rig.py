@@ -1,19 +1,25 @@
-"""`helixlab check-rig`: assemble the rig from a configuration, report what each instrument
-accepted, grab one frame, and close (outputs off). For bringing up real hardware.
+"""`helixlab check-rig`: the bring-up report. Assemble the rig from a configuration, report per
+instrument what was opened and what it made of the configuration (identity, buffers and the
+resulting latency, the watchdog, the sample rate set, the camera's frame rate, the generator's
+error queue), each pass, warn or fail with the reason; grab one frame; close, outputs off.
 
-Without --config it checks the simulated rig.
+Exit status 0 when nothing failed (warnings allowed), 1 when something did. Without --config it
+checks the simulated rig. docs/bring-up.md says what to measure by hand beside it.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import sys
 from pathlib import Path
 from typing import Any
 
+from app.cli.bring_up import Finding, bring_up, failed
 from app.cli.output import print_json
 from app.config import load_config
-from app.rig import assemble
-from drivers.base import InstrumentError
+
+MARKS = {"pass": "PASS", "warn": "WARN", "fail": "FAIL"}
 
 
 def register(commands: Any) -> None:
@@ -21,40 +27,24 @@ def register(commands: Any) -> None:
         "check-rig", help="open every instrument once and report", description=__doc__
     )
     p.add_argument("--config", type=Path, help="the rig's TOML file (default: the simulated rig)")
+    p.add_argument("--json", action="store_true", help="the findings as JSON, for a script")
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    config = load_config(args.config)
-    try:
-        rig = assemble(config)
-    except InstrumentError as error:
-        raise ValueError(f"the rig did not come up: {error}") from error
-    with rig:
-        generator = rig.generator.read_settings()
-        frame = rig.camera.grab(timeout_s=2.0)
-        limits = rig.coils.limits
-        print_json(
-            {
-                "coils": {
-                    "simulated": config.coils.simulated,
-                    "update_latency_s": rig.coils.update_latency_s,
-                    "current_limit_a": limits.current_limit_a,
-                    "field_max_mt": limits.field_max_t * 1e3,
-                },
-                "generator": {
-                    "simulated": config.generator.simulated,
-                    "frequency_hz": generator.frequency_hz,
-                    "amplitude_vpp": generator.amplitude_vpp,
-                    "output_on": generator.output_on,
-                },
-                "camera": {
-                    "backend": config.camera.backend,
-                    "frame_number": frame.number,
-                    "frame_shape_px": frame.image.shape,
-                    "mean_grey": float(frame.image.mean()),
-                },
-                "transducer": config.transducer.profile,
-            }
-        )
-    return 0
+    findings = bring_up(load_config(args.config))
+    if args.json:
+        print_json({"failed": failed(findings), "findings": [f.as_json() for f in findings]})
+    else:
+        sys.stdout.write(table(findings))
+    return 1 if failed(findings) else 0
+
+
+def table(findings: list[Finding]) -> str:
+    """One line per finding, for a person at the rig."""
+    lines = []
+    for f in findings:
+        value = "" if f.value is None else f" = {json.dumps(f.value, ensure_ascii=False)}"
+        lines.append(f"{MARKS[f.verdict]}  {f.instrument}: {f.item}{value}\n      {f.reason}")
+    verdict = "FAILED" if failed(findings) else "ready"
+    return "\n".join(lines) + f"\n\n{verdict}\n"

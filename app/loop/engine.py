@@ -469,6 +469,7 @@ class Engine:
             transducer=self._transducer,
             fault=self.fault,
             loop_latency_s=latency_s,
+            coil_latency_s=self.rig.coils.update_latency_s,
             truth_com_mm=truth_position,
             truth_axis=truth_axis,
             truth_silhouette_xy_mm=seen_truth.get("xy"),

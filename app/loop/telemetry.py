@@ -44,6 +44,7 @@ class Snapshot:
     transducer: GeneratorSettings | None  # the waveform in force while ACOUSTIC, else None
     fault: str | None
     loop_latency_s: float  # frame in hand → coil command written
+    coil_latency_s: float  # coil command written → at the outputs, at most (the coil output's)
     # simulation's truths: the twin's centre of mass, and the swimmer's axis (tail → head)
     truth_com_mm: Vector | None = None
     truth_axis: Vector | None = None

@@ -76,6 +76,7 @@ TELEMETRY_COLUMNS = [
     "coil_z_a",
     "transducer_on",
     "loop_latency_ms",
+    "coil_latency_ms",  # command written → at the coils, at most: frame → coil is their sum
     "truth_com_x_mm",  # simulation: the twin's centre of mass
     "truth_com_y_mm",
     "truth_com_z_mm",
@@ -172,6 +173,7 @@ def telemetry_row(s: Snapshot, video_frame: int | None) -> list[str]:
         *s.coil_current_amplitude_a,
         int(s.transducer is not None),
         s.loop_latency_s * 1e3,
+        s.coil_latency_s * 1e3,
         *truth,
         *seen_xy,
         *seen_xz,

@@ -67,7 +67,9 @@ def _visible_offset_mm(config_json: str) -> float:
     for k in range(ROLLS):
         roll = axis_angle_quaternion(np.array([1.0, 0.0, 0.0]), 2 * math.pi * k / ROLLS)
         twin = Twin(twin_config(config), position_m=centre, orientation=roll)
-        camera = SimulatedCamera(twin, layout, RenderStyle(noise_sigma=0.0), fps=1e6)
+        camera = SimulatedCamera(
+            twin, layout, RenderStyle(noise_sigma=0.0), fps=1e6, exposure_us=0.5
+        )
         camera.open()
         seen = estimate(camera.grab(), settings)
         if seen.x_mm is not None:

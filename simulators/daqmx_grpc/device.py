@@ -5,9 +5,15 @@ task's start on them fails with -50103) and releases them when it stops. Timing 
 (each write sets the outputs at once) or by the sample clock, finite or continuous, with
 regeneration (the buffer plays in a loop) or without (a FIFO the writer must keep fed: when it
 runs dry the generation stops with -200290 and the outputs hold their last value; a write that
-finds no room within its timeout fails with -200292). Stopping a task applies each channel's
-idle output behaviour (0 V, or the value in force); resetting a device stops its tasks and sets
-its outputs to 0 V.
+finds no room within its timeout fails with -200292, having written what fitted).
+
+As on the cards: the sample clock divides the device's timebase, so the rate set is the
+timebase over the nearest whole divisor (read it back); and a running generation keeps its
+onboard FIFO full from the host buffer (NI's default transfer condition, "onboard memory not
+full"), so what a writer has written and the card not yet played can be host buffer + FIFO. A
+write larger than the free space streams in as the FIFO drains. Stopping a task applies each
+channel's idle output behaviour (0 V, or the value in force); resetting a device stops its tasks
+and sets its outputs to 0 V.
 
 Time is the simulation's: a `WallTime` plays the samples out as the wall clock runs (a standalone
 server), a `SteppedTime` as the twin's time is advanced (`advance_to`), which waits a bounded
@@ -82,10 +88,18 @@ class DeviceModel:
     max_rate_hz: float
     port0_lines: int  # digital lines on port 0
     watchdog: bool  # a digital watchdog timer
+    timebase_hz: float  # the sample clock is this over a whole divisor
+    onboard_fifo_samples: int  # the AO FIFO, shared among the task's channels
+
+    def rate_hz(self, asked_hz: float) -> float:
+        """The sample rate the clock divider makes of the one asked."""
+        return self.timebase_hz / max(1, round(self.timebase_hz / asked_hz))
 
 
-PCIE_6738 = DeviceModel("PCIe-6738", 32, 10.0, 1.0e6, 16, watchdog=True)
-PCI_6259 = DeviceModel("PCI-6259", 4, 10.0, 2.86e6, 32, watchdog=False)
+# The M Series' FIFO is its data sheet's 8,191 samples; the same is assumed for the 6738 (the
+# driver reads the card's own, `output_onbrd_buf_size`, and check-rig reports it).
+PCIE_6738 = DeviceModel("PCIe-6738", 32, 10.0, 1.0e6, 16, True, 100e6, 8191)
+PCI_6259 = DeviceModel("PCI-6259", 4, 10.0, 2.86e6, 32, False, 80e6, 8191)
 MODELS = {m.product: m for m in (PCIE_6738, PCI_6259)}
 
 
@@ -172,11 +186,11 @@ class Task:
 
     @property
     def capacity(self) -> int:
-        """Samples per channel the buffer holds: as configured, else what was written before the
-        start or the timing's samples per channel, whichever is more."""
+        """Samples per channel the buffer holds: as configured, else, until the start sizes it,
+        what was written before the start or the timing's samples per channel, the more."""
         if self.buffer_size is not None:
             return self.buffer_size
-        return max(self.samps_per_chan, self.queued_samples if not self.running else 0)
+        return max(self.samps_per_chan, self.queued_samples)
 
 
 Listener = Callable[[list[str], float, float, NDArray[np.float64]], None]
@@ -322,11 +336,15 @@ class SimulatedDaqmx:
                         f"Requested value is not a supported value for this property. "
                         f"Property: SampClk.Rate, requested: {rate_hz}, maximum: {maximum}",
                     )
-            task.rate_hz, task.sample_mode, task.samps_per_chan = (
-                rate_hz,
-                sample_mode,
-                samps_per_chan,
-            )
+            model = self.devices[task.device] if task.channels else None
+            task.rate_hz = rate_hz if model is None else model.rate_hz(rate_hz)
+            task.sample_mode, task.samps_per_chan = sample_mode, samps_per_chan
+
+    def onboard_samples(self, task: Task) -> int:
+        """The FIFO's share of each of the task's channels (per channel, as NI reports it)."""
+        if not task.channels:
+            return 0
+        return self.devices[task.device].onboard_fifo_samples // len(task.channels)
 
     # --- running ----------------------------------------------------------------------------
 
@@ -355,6 +373,8 @@ class SimulatedDaqmx:
                     )
             for channel in task.channels:
                 self.reserved[channel.physical] = name
+            if task.timed and task.buffer_size is None:  # sized now, by what it holds
+                task.buffer_size = max(task.samps_per_chan, task.queued_samples)
             if task.timed and task.regeneration == ALLOW_REGENERATION:
                 task.regen_buffer = self._drain(task)
             task.running, task.done, task.error = True, False, None
@@ -495,6 +515,15 @@ class SimulatedDaqmx:
                 )
             watchdog.reset_s = self.clock.now_s()
 
+    def watchdog_expired(self, name: str) -> bool:
+        """DAQmx's Expired, readable only while the watchdog task runs."""
+        with self._changed:
+            watchdog = self._watchdog(name)
+            if not watchdog.running:
+                raise DaqmxError(INVALID_TASK, "Expired can be read only while the task runs.")
+            self._expire_watchdogs()
+            return watchdog.expired
+
     def _watchdog(self, name: str) -> Watchdog:
         watchdog = self.task(name).watchdog
         if watchdog is None:
@@ -550,9 +579,26 @@ class SimulatedDaqmx:
                 task.regen_buffer = data.copy()  # the new data replaces the loop
                 task.written += len(data)
                 return len(data)
-            self._wait_for_room(task, len(data), timeout_s)
-            self._enqueue(task, data)
-            return len(data)
+            return self._stream_in(task, data, timeout_s)
+
+    def room(self, task: Task) -> int:
+        """What the task can take now: its host buffer, and once it runs its FIFO too (the
+        card fills it at the start), less what they hold."""
+        fifo = self.onboard_samples(task) if task.running else 0
+        return max(0, task.capacity + fifo - task.queued_samples)
+
+    def _stream_in(self, task: Task, data: NDArray[np.float64], timeout_s: float) -> int:
+        """As much as fits, then more as the FIFO drains, until all is in or the timeout."""
+        done = 0
+        while done < len(data):
+            try:
+                self._wait_for_room(task, 1, timeout_s)
+            except DaqmxError as error:
+                raise DaqmxError(error.code, error.message, done) from None
+            part = data[done : done + self.room(task)]
+            self._enqueue(task, part)
+            done += len(part)
+        return done
 
     def _write_on_demand(self, task: Task, data: NDArray[np.float64], auto_start: bool) -> int:
         if not task.running and not auto_start:
@@ -576,9 +622,7 @@ class SimulatedDaqmx:
         clock that stands still frees no room, and times nothing out."""
         device = task.device
         deadline = self.clock.now_s() + (1e9 if timeout_s < 0 else timeout_s)
-        while DeviceFault.TIMEOUT in self.faults.get(device, ()) or (
-            task.capacity - task.queued_samples < samples
-        ):
+        while DeviceFault.TIMEOUT in self.faults.get(device, ()) or self.room(task) < samples:
             remaining = deadline - self.clock.now_s()
             if remaining <= 0:
                 raise DaqmxError(
@@ -792,6 +836,12 @@ class SimulatedDaqmx:
         return np.concatenate(times), np.concatenate([v for _, _, v in kept])
 
     # --- faults -----------------------------------------------------------------------------
+
+    def clear_fault(self, fault: DeviceFault, device: str = "Dev1") -> None:
+        """An injected fault ends (a TIMEOUT's sample clock runs again)."""
+        with self._changed:
+            self.faults[device].discard(fault)
+            self._changed.notify_all()
 
     def inject(
         self, fault: DeviceFault, device: str = "Dev1", *, channel: str = "", value_v: float = 0.0

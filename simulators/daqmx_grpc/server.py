@@ -27,6 +27,7 @@ from simulators.daqmx_grpc.device import (
     ALLOW_REGENERATION,
     CONTINUOUS,
     INVALID_ATTRIBUTE_VALUE,
+    NUM_CHANNELS_MISMATCH,
     DaqmxError,
     SimulatedDaqmx,
     Task,
@@ -58,7 +59,6 @@ WRITE_NUM_CHANS = 0x217E
 # the output stream's fault flags (overcurrent, overtemperature, …): never raised here
 WRITE_FAULT_FLAGS = {0x3053, 0x30BB, 0x29EA, 0x29E8, 0x3084, 0x2A84, 0x29EC, 0x313F}
 BUFFER_OUTPUT_SIZE, BUFFER_ONBOARD_SIZE = 0x186D, 0x230B
-ONBOARD_SAMPLES = 8191
 CHAN_AO_MAX, CHAN_AO_MIN, CHAN_AO_IDLE, CHAN_PHYSICAL = 0x1186, 0x1187, 0x2240, 0x18F5
 CHAN_TYPE, CHAN_AO_OUTPUT_TYPE = 0x187F, 0x1108
 ANALOG_OUTPUT, DIGITAL_OUTPUT, VOLTAGE = 10102, 10153, 10322
@@ -66,6 +66,7 @@ WRITE_DIGITAL_LINES_BYTES_PER_CHAN = 0x217F
 CHAN_PER_LINE = 0  # a line grouping; one line "for all lines" is the same
 LEVEL_HIGH, LEVEL_LOW = 10192, 10214
 WDT_RESET_TIMER, WDT_CLEAR_EXPIRATION = 0, 1
+WATCHDOG_EXPIRED = 0x21A8
 TASK_START, TASK_STOP, TASK_VERIFY, TASK_COMMIT, TASK_RESERVE, TASK_UNRESERVE, TASK_ABORT = range(7)
 
 
@@ -324,7 +325,7 @@ class DaqmxServicer(nidaqmx_pb2_grpc.NiDAQmxServicer):  # type: ignore[misc]
         if attribute == BUFFER_OUTPUT_SIZE:
             value = task.capacity if task.timed else 0
         elif attribute == BUFFER_ONBOARD_SIZE:
-            value = ONBOARD_SAMPLES
+            value = self.daqmx.onboard_samples(task)
         else:
             raise _unknown(attribute)
         return pb.GetBufferAttributeUInt32Response(value=value)
@@ -402,7 +403,7 @@ class DaqmxServicer(nidaqmx_pb2_grpc.NiDAQmxServicer):  # type: ignore[misc]
         task, attribute = self._task(request), _attribute(request)
         if attribute == WRITE_SPACE_AVAIL:
             self.daqmx.is_done(task.name)  # brings the generation up to now
-            value = max(0, task.capacity - task.queued_samples) if task.timed else 0
+            value = min(task.capacity, self.daqmx.room(task)) if task.timed else 0
         elif attribute == WRITE_NUM_CHANS:
             value = len(task.channels)
         elif attribute == WRITE_DIGITAL_LINES_BYTES_PER_CHAN:
@@ -448,6 +449,24 @@ class DaqmxServicer(nidaqmx_pb2_grpc.NiDAQmxServicer):  # type: ignore[misc]
         return pb.WriteAnalogF64Response(samps_per_chan_written=written)
 
     @_daqmx
+    def WriteAnalogWaveforms(self, request: Any, context: Any) -> Any:
+        """`task.write(AnalogWaveform)`, as nidaqmx's current examples write: one waveform per
+        channel, in the task's channel order, all of one length (their timing is the task's)."""
+        task = self._task(request)
+        columns = [np.asarray(w.y_data, dtype=np.float64) for w in request.waveforms]
+        if len(columns) != len(task.channels) or len({len(c) for c in columns}) > 1:
+            raise DaqmxError(
+                NUM_CHANNELS_MISMATCH,
+                f"Write cannot be performed: {len(columns)} waveforms of lengths "
+                f"{sorted({len(c) for c in columns})} for a task of {len(task.channels)} "
+                "channels.",
+                0,
+            )
+        data = np.column_stack(columns) if columns else np.zeros((0, 0))
+        written = self.daqmx.write(task.name, data, request.auto_start, request.timeout)
+        return pb.WriteAnalogWaveformsResponse(samps_per_chan_written=written)
+
+    @_daqmx
     def WriteAnalogScalarF64(self, request: Any, context: Any) -> Any:
         task = self._task(request)
         data = np.full((1, len(task.channels)), request.value)
@@ -488,6 +507,13 @@ class DaqmxServicer(nidaqmx_pb2_grpc.NiDAQmxServicer):  # type: ignore[misc]
             request.task.name, request.channel_names, [level == LEVEL_HIGH for level in levels]
         )
         return pb.CfgWatchdogDOExpirStatesResponse()
+
+    @_daqmx
+    def GetWatchdogAttributeBool(self, request: Any, context: Any) -> Any:
+        if _attribute(request) != WATCHDOG_EXPIRED:
+            raise _unknown(_attribute(request))
+        expired = self.daqmx.watchdog_expired(request.task.name)
+        return pb.GetWatchdogAttributeBoolResponse(value=expired)
 
     @_daqmx
     def ControlWatchdogTask(self, request: Any, context: Any) -> Any:

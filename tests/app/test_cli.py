@@ -205,19 +205,46 @@ def test_sim_instrument_serves_a_daqmx_device_to_any_nidaqmx_program():
 
 
 def test_check_rig_brings_the_simulated_rig_up_and_down():
-    out = run_json("check-rig")
-    assert out["coils"]["simulated"] is True
-    assert out["generator"]["output_on"] is False
-    assert out["camera"]["frame_shape_px"] == [740, 576]
-    assert 200 < out["camera"]["mean_grey"] < 240  # white plexiglass, a dark swimmer
+    out = run_json("check-rig", "--json")
+    assert out["failed"] is False
+    found = {(f["instrument"], f["item"]): f for f in out["findings"]}
+    assert {f["verdict"] for f in out["findings"]} == {"pass"}
+    assert found["coils", "latency (ms)"]["value"] == pytest.approx(32.0)  # lead 30 + chunk 2
+    assert found["generator", "output"]["value"] == "off"
+    assert found["generator", "error queue"]["value"] == []
+    assert found["camera", "frame"]["value"]["shape_px"] == [740, 576]
+    assert 200 < found["camera", "frame"]["value"]["mean_grey"] < 240  # white plexiglass
+
+
+def test_check_rig_reports_the_cards_fifo_its_divider_and_its_watchdog(tmp_path):
+    """The simulated NI device, through the real driver: 30 kHz is not a divisor of its 100 MHz
+    timebase (a warning, not a failure), the FIFO is the card's, the watchdog is armed."""
+    config = tmp_path / "rig.toml"
+    config.write_text(
+        '[coils]\nsimulated = true\nbackend = "daqmx-grpc"\nenable_line = "port0/line0"\n'
+        "[daq]\nrate_hz = 30000\n"
+    )
+    out = run_json("check-rig", "--json", "--config", str(config))
+    found = {(f["instrument"], f["item"]): f for f in out["findings"]}
+    assert out["failed"] is False
+    rate = found["coils", "sample rate (Hz)"]
+    assert (rate["verdict"], rate["value"]) == ("warn", pytest.approx(100e6 / 3333))
+    assert found["coils", "buffers (samples per channel)"]["value"]["onboard_fifo"] == 8191 // 3
+    assert found["coils", "Enable line"]["verdict"] == "pass"
+    assert "watchdog timer drops it" in found["coils", "Enable line"]["reason"]
 
 
 def test_check_rig_says_why_real_hardware_did_not_come_up():
     done = helixlab(
         "check-rig", "--config", str(Path(__file__).parents[2] / "config" / "lab.example.toml")
     )
-    assert done.returncode == 2
-    assert "NI-DAQmx is not installed" in done.stderr  # this machine has no NI driver
+    assert done.returncode == 1
+    assert "FAIL  rig: assembly" in done.stdout
+    # then each real instrument by itself: every problem said, not only the first
+    assert "FAIL  coils: read\n      NI-DAQmx is not installed" in done.stdout  # no NI driver here
+    assert "FAIL  generator: read\n      cannot reach the 33220A at USB0::" in done.stdout
+    assert "FAIL  camera: read\n      no Basler camera (found: none)" in done.stdout
+    assert "Traceback" not in done.stdout + done.stderr
 
 
 @pytest.mark.parametrize(

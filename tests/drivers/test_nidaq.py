@@ -8,7 +8,7 @@ import math
 import re
 import threading
 import time
-from unittest.mock import create_autospec
+from unittest.mock import PropertyMock, create_autospec
 
 import nidaqmx
 import nidaqmx.errors
@@ -43,9 +43,17 @@ class FakeDaq:
         task = create_autospec(nidaqmx.Task, instance=True)
         task.ao_channels = create_autospec(AOChannelCollection, instance=True)
         task.timing = create_autospec(Timing, instance=True)
+        task.timing.samp_clk_rate = RATE_HZ
         task.out_stream = create_autospec(OutStream, instance=True)
+        task.out_stream.output_onbrd_buf_size = 8191
+        generated = PropertyMock(side_effect=self._generated)  # it plays what it is given
+        type(task.out_stream).total_samp_per_chan_generated = generated
         self.tasks.append(task)
         return task
+
+    def _generated(self) -> int:
+        with self.lock:
+            return sum(chunk.shape[1] for chunk in self.chunks)
 
     def _write(self, data, timeout=10.0):
         with self.lock:
@@ -63,6 +71,7 @@ class FakeDaq:
         return NidaqCoilOutput(
             rate_hz=RATE_HZ,
             chunk_s=CHUNK_S,
+            lead_s=2 * CHUNK_S,
             ramp_s=0.02,
             task_factory=self.task_class,
             writer_factory=self.writer_class,
@@ -111,9 +120,10 @@ def test_start_configures_one_continuous_non_regenerating_task():
         for c in task.ao_channels.add_ao_voltage_chan.call_args_list:
             assert c.kwargs == {"min_val": -10.0, "max_val": 10.0}
         task.timing.cfg_samp_clk_timing.assert_called_once_with(
-            RATE_HZ, sample_mode=AcquisitionType.CONTINUOUS, samps_per_chan=100
+            RATE_HZ, sample_mode=AcquisitionType.CONTINUOUS, samps_per_chan=150
         )
         assert task.out_stream.regen_mode == RegenerationMode.DONT_ALLOW_REGENERATION
+        assert task.out_stream.output_buf_size == 150  # explicit: the lead and a chunk
         daq.writer_class.assert_called_once_with(task.out_stream, auto_start=False)
         task.start.assert_called_once_with()
         chunk = daq.chunks[0]

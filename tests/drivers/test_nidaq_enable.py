@@ -23,6 +23,7 @@ def coil_output(address: str):
     output = NidaqCoilOutput(
         "Dev1",
         chunk_s=0.04,  # slack: the device and this client share one process here
+        lead_s=0.08,
         task_factory=functools.partial(nidaqmx.Task, grpc_options=options),
         watchdog_factory=functools.partial(WatchdogTask, grpc_options=options),
         enable_line="port0/line0",
@@ -57,6 +58,30 @@ def test_a_failing_device_drops_enable(daqmx, server):
         wait_for(lambda: not daqmx.line(LINE), timeout_s=5)
         with pytest.raises(InstrumentError):
             output.apply(output.waveform)
+    finally:
+        output.stop()
+        close()
+
+
+def test_a_stream_that_paused_past_the_watchdog_is_a_fault_when_it_resumes(daqmx, server):
+    """The reset thread ended for good at the first gap and nothing noticed: the amplifiers
+    stayed disabled while the stream resumed and the engine steered on."""
+    output, close = coil_output(server.address)
+    try:
+        output.start()
+        output.check()
+        daqmx.inject(DeviceFault.TIMEOUT)  # the sample clock stops: no room, no writes
+        wait_for(lambda: not daqmx.line(LINE), timeout_s=5)  # the timer expired
+        daqmx.clear_fault(DeviceFault.TIMEOUT)  # the stream runs again
+
+        def check_error() -> InstrumentError | None:
+            try:
+                output.check()
+            except InstrumentError as error:
+                return error
+            return None
+
+        assert "watchdog timer on Dev1/port0/line0" in str(wait_for(check_error, timeout_s=5))
     finally:
         output.stop()
         close()

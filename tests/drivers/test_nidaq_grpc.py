@@ -31,10 +31,27 @@ def rotating(amplitude_v: float, frequency_hz: float = 10.0) -> CoilWaveform:
     )
 
 
+def played_yz(daqmx) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The y and z outputs' common history (each read brings the generation up to its now)."""
+    times, y = daqmx.played("Dev1/ao1")
+    _, z = daqmx.played("Dev1/ao2")
+    n = min(len(y), len(z))
+    return times[:n], y[:n], z[:n]
+
+
+def grpc_coils(address: str, rate_hz: float = RATE_HZ) -> tuple[NidaqCoilOutput, object]:
+    """The driver with the gRPC path's stream (`DaqConfig.stream_ms`), and its channel's
+    closer."""
+    factory, close_channel = grpc_task_factory(address)
+    output = NidaqCoilOutput(
+        "Dev1", rate_hz=rate_hz, chunk_s=0.01, lead_s=0.06, task_factory=factory
+    )
+    return output, close_channel
+
+
 @pytest.fixture
 def coils(server):
-    factory, close_channel = grpc_task_factory(server.address)
-    output = NidaqCoilOutput("Dev1", rate_hz=RATE_HZ, task_factory=factory)
+    output, close_channel = grpc_coils(server.address)
     output.start()
     yield output
     output.stop()
@@ -71,8 +88,9 @@ def test_the_rotating_field_reaches_the_outputs_whole_and_phase_continuous(coils
 
 
 def test_stop_ramps_to_zero_volts_and_leaves_no_task(server, daqmx):
-    factory, close_channel = grpc_task_factory(server.address)
-    coils = NidaqCoilOutput("Dev1", rate_hz=RATE_HZ, task_factory=factory)
+    """The ramp plays out before the task stops: stopped as soon as the ramp was computed,
+    the samples still in the card's FIFO never played and the outputs jumped from 4 V."""
+    coils, close_channel = grpc_coils(server.address)
     coils.start()
     coils.apply(rotating(4.0))
     time.sleep(0.3)
@@ -88,6 +106,52 @@ def test_stop_ramps_to_zero_volts_and_leaves_no_task(server, daqmx):
     ramp = tail[np.argmax(tail < 3.99) :]  # the ramp down: never up again, then zero
     assert np.all(np.diff(ramp) <= 1e-12)
     assert ramp[-1] == 0.0
+    ramp_step_v = 4.0 / (coils.ramp_s * RATE_HZ)  # 4 V over the ramp, sample by sample
+    assert np.max(-np.diff(ramp)) < 2 * ramp_step_v  # no jump to 0 V
+    assert len(ramp) >= coils.ramp_s * RATE_HZ
+
+
+def test_a_new_waveform_reaches_the_outputs_within_the_latency_reported(coils, daqmx):
+    """The card's FIFO (8,191 samples shared: 2,730 per channel, 137 ms at 20 kHz) filled from
+    the host buffer: with writes that only blocked on a full buffer, the field lagged by buffer
+    + FIFO while 30 ms was reported."""
+    assert coils.onboard_samples == 8191 // 3
+    coils.apply(rotating(2.0))
+    time.sleep(0.3)
+    asked_at_s = []
+    for _ in range(5):
+        asked_at_s.append(daqmx.clock.now_s())
+        coils.apply(rotating(3.0))
+        time.sleep(0.2)
+        coils.apply(rotating(2.0))
+        time.sleep(0.1)
+    coils.stop()  # then looked at: the analysis must not hold the writer off its lead
+    times, y, z = played_yz(daqmx)
+    strong = np.hypot(y, z) > 2.5
+    for asked_s in asked_at_s:
+        reached_s = times[np.argmax(strong & (times > asked_s))]
+        assert reached_s - asked_s <= coils.update_latency_s + 0.005  # + the RPC's own time
+    assert coils.update_latency_s == pytest.approx(0.07)
+
+
+def test_the_sample_rate_is_the_one_the_cards_divider_made(server, daqmx):
+    """30 kHz from a 100 MHz timebase is 100 MHz / 3333: samples computed at the rate asked
+    would turn the field 1e-4 slow of the frequency asked."""
+    coils, close_channel = grpc_coils(server.address, rate_hz=30_000.0)
+    coils.start()
+    try:
+        assert coils.rate_hz == pytest.approx(100e6 / 3333, rel=1e-12)
+        coils.apply(rotating(2.0, frequency_hz=50.0))
+        time.sleep(0.5)
+    finally:
+        coils.stop()
+        close_channel()
+    times, y, z = played_yz(daqmx)
+    on = np.hypot(y, z) > 1.99
+    turning = np.unwrap(np.arctan2(y[on], z[on]))
+    start = len(turning) // 4
+    fit = np.polyfit(times[on][start : 3 * start], turning[start : 3 * start], 1)
+    assert fit[0] / (2 * np.pi) == pytest.approx(50.0, rel=1e-7)
 
 
 @pytest.mark.parametrize(

@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from drivers.base import InstrumentDisconnectedError, InstrumentTimeoutError
+from drivers.base import InstrumentDisconnectedError, InstrumentError, InstrumentTimeoutError
 from simulators.camera import SimulatedCamera
 from simulators.renderer import (
     CameraLayout,
@@ -49,7 +49,9 @@ def test_dark_pixels_centre_on_the_swimmers_projection(position, axis, angle):
     wide = Channel(2.8e-3)  # the lab's 5.6 mm channel, room for a tilted swimmer
     config = TwinConfig(swimmer=printed_swimmer(), fluid=fluid("glycerol"), channel=wide)
     twin = Twin(config, position_m=position, orientation=axis_angle_quaternion(axis, angle))
-    camera = SimulatedCamera(twin, fps=1e6)  # a microsecond frame: the swimmer stays put
+    camera = SimulatedCamera(
+        twin, fps=1e6, exposure_us=0.5
+    )  # a microsecond frame: the swimmer stays put
     camera.open()
     frame = camera.grab()
     outline = swimmer_outline(config.swimmer, twin.state)
@@ -223,3 +225,11 @@ def test_a_reader_more_than_its_buffers_behind_loses_the_frames_beyond_them():
     assert late[0].timestamp_s == pytest.approx(20 / fps)  # the world went on meanwhile
     assert camera.grab().number == 30  # caught up: none lost
     assert camera.frames_lost == 14
+
+
+def test_an_exposure_longer_than_the_frame_period_caps_the_rate_and_is_refused():
+    """As a real camera does, and as its driver refuses: 143 fps leaves 7 ms a frame."""
+    twin = Twin(TwinConfig(swimmer=printed_swimmer(), fluid=fluid("glycerol")))
+    assert SimulatedCamera(twin, fps=143.0, exposure_us=5000.0).open().fps == 143.0
+    with pytest.raises(InstrumentError, match=r"runs at 100 fps with an exposure of 10000 µs"):
+        SimulatedCamera(twin, fps=143.0, exposure_us=10_000.0).open()

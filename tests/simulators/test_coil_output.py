@@ -68,7 +68,7 @@ def test_a_commanded_field_reaches_the_centre_with_the_amplifiers_lag():
 def test_nothing_changes_before_the_reported_latency(rig):
     twin, output = rig
     output.apply(rotating_volts(twin))
-    assert output.update_latency_s == pytest.approx(0.03)
+    assert output.update_latency_s == pytest.approx(0.032)  # lead 30 ms + chunk 2 ms
     trajectory = twin.record(0.05)
     # The sample at the switch instant still shows the field before it.
     before = trajectory.time_s <= output.update_latency_s + 1e-12

@@ -108,7 +108,9 @@ def uneven_recording(tmp_path_factory):
             swimmer=printed_swimmer(), fluid=fluid("glycerol"), channel=Channel(1.5e-3)
         )
         twin = Twin(config, position_m=position, orientation=axis_angle_quaternion(axis, roll))
-        camera = SimulatedCamera(twin, layout, UNEVEN, fps=1e6, seed=seed)  # 1 µs: it stays put
+        camera = SimulatedCamera(
+            twin, layout, UNEVEN, fps=1e6, exposure_us=0.5, seed=seed
+        )  # 1 µs: it stays put
         camera.open()
         writer.write(camera.grab().image)
         truth.append(

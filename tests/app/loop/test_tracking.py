@@ -25,7 +25,7 @@ def posed(k: int, position_m: np.ndarray) -> Frame:
     twin = Twin(
         CONFIG, position_m=position_m, orientation=axis_angle_quaternion([1, 0, 0], 0.7 * k)
     )
-    camera = SimulatedCamera(twin, fps=1e6, seed=k)  # 1 µs a frame: it stays put
+    camera = SimulatedCamera(twin, fps=1e6, exposure_us=0.5, seed=k)  # 1 µs a frame: it stays put
     camera.open()
     return camera.grab()
 

@@ -35,7 +35,9 @@ def snapshot(position_m, axis, roll_rad, style, seed):
     """One frame of a swimmer posed by hand, and its exact outline."""
     config = TwinConfig(swimmer=printed_swimmer(), fluid=fluid("glycerol"), channel=Channel(1.5e-3))
     twin = Twin(config, position_m=position_m, orientation=axis_angle_quaternion(axis, roll_rad))
-    camera = SimulatedCamera(twin, style=style, fps=1e6, seed=seed)  # 1 µs: it stays put
+    camera = SimulatedCamera(
+        twin, style=style, fps=1e6, exposure_us=0.5, seed=seed
+    )  # 1 µs: it stays put
     camera.open()
     return camera.grab(), swimmer_outline(config.swimmer, twin.state)
 

@@ -35,7 +35,7 @@ def snapshot(number: int, image: np.ndarray) -> Snapshot:
         frame=number, time_s=number / FPS, mode=Mode.START, estimate=None, target_mm=None,
         threshold_mm=None, error_mm=None, field_command=FieldCommand(),
         coil_waveform=CoilWaveform(), coil_current_amplitude_a=(0.0, 0.0, 0.0), transducer=None,
-        fault=None, loop_latency_s=0.0, image=image,
+        fault=None, loop_latency_s=0.0, coil_latency_s=0.032, image=image,
     )  # fmt: skip
 
 

@@ -79,7 +79,9 @@ def test_a_stream_without_regeneration_runs_while_fed_and_underflows_when_not(ne
     task.start()
     for block in sent[2:]:  # each write waits for room, as the buffer plays
         writer.write_many_sample(block, timeout=2.0)
-    time.sleep(0.3)  # nothing more written: the buffer runs dry
+    # nothing more written: the host buffer, then the card's FIFO (which it filled), run dry
+    queued = 1000 + task.out_stream.output_onbrd_buf_size
+    time.sleep(queued / RATE_HZ + 0.3)
     with pytest.raises(DaqWriteError) as dry:
         writer.write_many_sample(sent[0], timeout=2.0)
     assert dry.value.error_code == DAQmxErrors.GEN_STOPPED_TO_PREVENT_REGEN_OF_OLD_SAMPLES
@@ -202,3 +204,43 @@ def test_the_driver_version_and_the_devices_are_the_simulated_ones(new_task):
     (device,) = system.devices
     assert device.ao_max_rate == 1.0e6
     assert [c.name for c in device.ao_physical_chans][:2] == ["Dev1/ao0", "Dev1/ao1"]
+
+
+def test_nis_non_regenerating_example_streams_a_second_at_a_time_without_underflow(new_task, daqmx):
+    """The pattern of NI's `cont_gen_voltage_wfm_int_clk_non_regen.py`: a second of a 17 Hz
+    sine written before the start (which sizes the buffer) and then again each time the write
+    returns. At 10 kS/s a second is more than the FIFO and the buffer's free space: each write
+    streams in as they drain (one that waited for all its room at once never found it)."""
+    rate_hz, seconds = 10_000.0, 3
+    task = new_task()
+    task.ao_channels.add_ao_voltage_chan("Dev1/ao0")
+    task.out_stream.regen_mode = RegenerationMode.DONT_ALLOW_REGENERATION
+    task.timing.cfg_samp_clk_timing(rate_hz, sample_mode=AcquisitionType.CONTINUOUS)
+    t = np.arange(int(rate_hz)) / rate_hz
+    for k in range(seconds + 1):
+        task.write((np.sin(2 * np.pi * 17.0 * (t + k))).tolist())
+        if k == 0:
+            task.start()
+    assert task.out_stream.total_samp_per_chan_generated >= (seconds - 1) * rate_hz
+    task.stop()
+    times, played = daqmx.played("Dev1/ao0")
+    whole = played[: seconds * int(rate_hz)]
+    expected = np.sin(2 * np.pi * 17.0 * np.arange(whole.size) / rate_hz)
+    np.testing.assert_allclose(whole, expected, atol=1e-12)
+    np.testing.assert_allclose(np.diff(times[: whole.size]), 1 / rate_hz, rtol=1e-9)
+
+
+def test_a_waveform_write_as_nidaqmxs_current_examples_do(new_task, daqmx):
+    """`task.write(AnalogWaveform)` answered UNIMPLEMENTED; one waveform per channel."""
+    from nitypes.waveform import AnalogWaveform
+
+    task = new_task()
+    task.ao_channels.add_ao_voltage_chan("Dev1/ao0:1")
+    task.write(
+        [
+            AnalogWaveform.from_array_1d(np.array([0.5, 1.0])),
+            AnalogWaveform.from_array_1d(np.array([-0.5, -1.0])),
+        ],
+        auto_start=True,
+    )
+    assert (daqmx.output("Dev1/ao0"), daqmx.output("Dev1/ao1")) == (1.0, -1.0)
