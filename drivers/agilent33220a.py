@@ -41,7 +41,7 @@ MAKERS = ("Agilent Technologies", "Keysight Technologies")
 MODEL = "33220A"
 BURST_GAP_S = 200e-9  # the instrument needs the period to exceed the burst by this much
 READ_BACK_TOLERANCE = 1e-6  # relative: the values sent are on the instrument's grid
-FREQUENCY_RESOLUTION_HZ = 1e-6  # the 33220A's data sheet: 1 µHz
+FREQUENCY_DECIMALS = 6  # the 33220A's data sheet: 1 µHz
 VOLTAGE_DIGITS = 4  # amplitude and offset: 4 digits (the data sheet's resolution)
 INF_LOAD = 9.9e37  # what OUTP:LOAD? answers for INFinity
 T = TypeVar("T")
@@ -305,10 +305,9 @@ class Agilent33220A:
 def on_grid(settings: GeneratorSettings) -> GeneratorSettings:
     """`settings` as the instrument can hold them: the frequency to the nearest µHz, the
     amplitude and the offset toward zero to 4 digits (so never more than was asked)."""
-    frequency_hz = round(settings.frequency_hz / FREQUENCY_RESOLUTION_HZ) * FREQUENCY_RESOLUTION_HZ
     return replace(
         settings,
-        frequency_hz=frequency_hz,
+        frequency_hz=round(settings.frequency_hz, FREQUENCY_DECIMALS),
         amplitude_vpp=_toward_zero(settings.amplitude_vpp, VOLTAGE_DIGITS),
         offset_v=_toward_zero(settings.offset_v, VOLTAGE_DIGITS),
     )

@@ -85,11 +85,12 @@ class BaslerCamera:
         try:
             accepted = self._configure(camera)
             camera.StartGrabbing(pylon.GrabStrategy_OneByOne)
-        except (genicam.GenericException, InstrumentError) as error:
+        except genicam.GenericException as error:
             camera.Close()  # or the next open finds it held
-            if isinstance(error, InstrumentError):
-                raise
             raise InstrumentError(f"cannot configure the Basler camera: {error}") from error
+        except InstrumentError:
+            camera.Close()
+            raise
         self._camera = camera
         self._first_stamp = None
         self._opened_at_s = time.monotonic()

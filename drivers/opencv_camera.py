@@ -143,13 +143,16 @@ class OpenCVCamera:
                 self._arrived.notify_all()
 
     def close(self) -> None:
+        """The reader stopped (it finishes the read it is in), then the capture released. A
+        reader stuck in `read()` is left with its capture: releasing one under a read can
+        crash OpenCV's backends, and the reader is a daemon."""
         self._stop.set()
-        capture, self._capture = self._capture, None
-        if capture is not None:
-            capture.release()  # a read blocked in it returns, or the daemon reader is left
         reader, self._reader = self._reader, None
         if reader is not None:
             reader.join(timeout=1.0)
+        capture, self._capture = self._capture, None
+        if capture is not None and (reader is None or not reader.is_alive()):
+            capture.release()
 
 
 def _grey(image: NDArray[np.uint8]) -> NDArray[np.uint8]:

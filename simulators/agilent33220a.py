@@ -64,7 +64,7 @@ PHASE_SUFFIXES = {"DEG": 1.0}
 OUT_OF_RANGE = (-222, "Data out of range")
 T = TypeVar("T")
 CONFLICT = (-221, "Settings conflict")
-FREQUENCY_RESOLUTION_HZ = 1e-6
+FREQUENCY_DECIMALS = 6  # 1 µHz
 VOLTAGE_DIGITS = 4
 MODULATIONS = ("AM", "FM", "FSK", "PWM")
 CARRIES = {  # which functions each modulation (and sweep) can be applied to
@@ -314,7 +314,7 @@ class Agilent33220A:
     def _set_frequency(self, params: list[str]) -> None:
         value = parse_number(one(params), FREQUENCY_SUFFIXES, self._frequency_keywords())
         limit = MAX_FREQUENCY_HZ[self._state.function]
-        value = round(value / FREQUENCY_RESOLUTION_HZ) * FREQUENCY_RESOLUTION_HZ
+        value = round(value, FREQUENCY_DECIMALS)
         self._update(frequency_hz=self._clamp(value, MIN_FREQUENCY_HZ, limit))
         self._fit_burst_period()
 

@@ -588,11 +588,13 @@ class SimulatedDaqmx:
         return max(0, task.capacity + fifo - task.queued_samples)
 
     def _stream_in(self, task: Task, data: NDArray[np.float64], timeout_s: float) -> int:
-        """As much as fits, then more as the FIFO drains, until all is in or the timeout."""
+        """As much as fits, then more as the FIFO drains, until all is in or the timeout (for
+        the whole write, in the simulation's time)."""
         done = 0
+        deadline_s = self.clock.now_s() + (1e9 if timeout_s < 0 else timeout_s)
         while done < len(data):
             try:
-                self._wait_for_room(task, 1, timeout_s)
+                self._wait_for_room(task, 1, max(0.0, deadline_s - self.clock.now_s()))
             except DaqmxError as error:
                 raise DaqmxError(error.code, error.message, done) from None
             part = data[done : done + self.room(task)]
