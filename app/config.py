@@ -61,6 +61,9 @@ class CoilsConfig(Model):
     # the amplifiers' Enable input on a line of the DAQ device ("port0/line0"; "" not wired):
     # high while the coils stream, held by the card's watchdog timer where it has one
     enable_line: Annotated[str, Field(pattern=r"^(port\d+/line\d+)?$")] = ""
+    # the amplifiers' Ready output on a line of the DAQ device ("port0/line1"; "" not wired):
+    # read before the stream starts and once a second; low (a latched trip) is a fault
+    ready_line: Annotated[str, Field(pattern=r"^(port\d+/line\d+)?$")] = ""
     # the card drops Enable when the stream has not reset its watchdog for this long: above a
     # busy PC's pauses, well below what heats a coil
     enable_watchdog_ms: Annotated[float, Field(ge=10, le=10_000)] = 500.0

@@ -346,6 +346,8 @@ def _simulated_daqmx(
         server = DaqmxServer(daqmx, unix_socket=private / "daqmx.sock")
     server.start()
     opened.callback(server.stop)
+    if c.ready_line:  # the simulated amplifiers are ready (a test drives the line low: a trip)
+        daqmx.drive_input(f"{d.device}/{c.ready_line}", True)
     feed = TwinFeed(
         daqmx,
         twin,
@@ -379,6 +381,7 @@ def make_coil_output(
 
     settings: dict[str, Any] = {
         "enable_line": c.enable_line,
+        "ready_line": c.ready_line,
         "watchdog_timeout_s": c.enable_watchdog_ms * MM,
     }
     if after_write is not None:

@@ -203,6 +203,7 @@ class CoilBringUp:
     update_latency_s: float
     enable_line: str  # "" not wired
     watchdog_armed: bool
+    ready_line: str  # the amplifiers' Ready output, read at every check; "" not wired
 
 
 # --- function generator -----------------------------------------------------------------

@@ -25,6 +25,10 @@ it low by itself if the program stops, whatever stopped it. A timer that expired
 silent for its timeout) or a reset that failed is a fault of the coil output (`check()` raises
 it, as it raises a stopped stream): the amplifiers are disabled, and the engine must not steer
 on.
+
+Where the amplifiers' Ready output is wired to a digital input, it is read before the stream
+starts and at every `check()`: the Maxon ADS 50/5 latches it low on over-current or
+over-temperature, and its outputs are then off whatever the set-points say.
 """
 
 from __future__ import annotations
@@ -42,6 +46,7 @@ import nidaqmx.system
 import numpy as np
 from nidaqmx.constants import AcquisitionType, Level, RegenerationMode
 from nidaqmx.error_codes import DAQmxErrors
+from nidaqmx.stream_readers import DigitalSingleChannelReader
 from nidaqmx.stream_writers import AnalogMultiChannelWriter
 from nidaqmx.system.watchdog import DOExpirationState, WatchdogTask
 from numpy.typing import NDArray
@@ -211,6 +216,35 @@ class EnableLine:
                 watchdog.close()
 
 
+class ReadyLine:
+    """The amplifiers' Ready output on a digital input line, read on demand."""
+
+    def __init__(self, line: str, task_factory: Callable[[], Any]) -> None:
+        self.line = line
+        self._task_factory = task_factory
+        self._task: Any = None
+        self._reader: Any = None
+
+    def open(self) -> None:
+        self._task = self._task_factory()
+        self._task.di_channels.add_di_chan(self.line)
+        self._reader = DigitalSingleChannelReader(self._task.in_stream)
+
+    def check(self) -> None:
+        """InstrumentError if the amplifiers are not ready."""
+        if not self._reader.read_one_sample_one_line(timeout=1.0):
+            raise InstrumentError(
+                f"the amplifiers' Ready output ({self.line}) is low: an over-current or "
+                "over-temperature trip, latched (reset it at the amplifier); they drive nothing"
+            )
+
+    def close(self) -> None:
+        task, self._task = self._task, None
+        if task is not None:
+            with contextlib.suppress(nidaqmx.errors.Error, ValueError):
+                task.close()
+
+
 class NidaqCoilOutput:
     def __init__(
         self,
@@ -229,6 +263,7 @@ class NidaqCoilOutput:
         enable_line: str = "",
         watchdog_timeout_s: float = 0.5,
         watchdog_factory: Callable[..., Any] | None = None,
+        ready_line: str = "",
     ) -> None:
         """Tasks through `grpc_options` (an NI gRPC Device Server), else the local driver;
         the factories, when given, make them instead (tests)."""
@@ -260,6 +295,7 @@ class NidaqCoilOutput:
             if enable_line
             else None
         )
+        self.ready_line = ReadyLine(f"{device}/{ready_line}", task_factory) if ready_line else None
         self._lock = threading.Lock()
         self._sines = PhaseContinuousSines()
         self._requested = CoilWaveform()
@@ -311,6 +347,9 @@ class NidaqCoilOutput:
             task.out_stream.regen_mode = RegenerationMode.DONT_ALLOW_REGENERATION
             task.out_stream.output_buf_size = self.buffer_samples
             self.onboard_samples = task.out_stream.output_onbrd_buf_size
+            if self.ready_line is not None:  # a tripped amplifier: nothing would reach the coils
+                self.ready_line.open()
+                self.ready_line.check()
             self._writer = self._writer_factory(task.out_stream, auto_start=False)
             while self._next_sample < self.lead_samples:  # the lead, before the clock starts
                 self._writer.write_many_sample(self._next_chunk(), timeout=self._timeout_s)
@@ -320,6 +359,9 @@ class NidaqCoilOutput:
         except nidaqmx.errors.Error as error:
             self._fail(error)
             raise InstrumentError(f"cannot start the coil output: {error}") from error
+        except InstrumentError:  # the amplifiers not ready: nothing started, nothing left
+            self._shut_down()
+            raise
         self._running.set()
         self._thread = threading.Thread(target=self._stream, name="coil-output", daemon=True)
         self._thread.start()
@@ -340,13 +382,18 @@ class NidaqCoilOutput:
             self._requested = CoilWaveform()
 
     def check(self) -> None:
-        """The stream's fault, or the Enable line's watchdog lapsed or expired."""
+        """The stream's fault, the Enable line's watchdog expired, or the amplifiers not
+        ready."""
         self._raise_fault()
-        if self.enable_line is not None and self._task is not None:
-            try:
+        if self._task is None:
+            return
+        try:
+            if self.enable_line is not None:
                 self.enable_line.check()
-            except nidaqmx.errors.Error as error:
-                raise InstrumentError(f"cannot read the watchdog timer: {error}") from error
+            if self.ready_line is not None:
+                self.ready_line.check()
+        except nidaqmx.errors.Error as error:
+            raise InstrumentError(f"cannot read the amplifiers' lines: {error}") from error
 
     def bring_up(self) -> CoilBringUp:
         line = self.enable_line
@@ -358,6 +405,7 @@ class NidaqCoilOutput:
             self.path, product, self.rate_hz_asked, self.rate_hz, self.buffer_samples,
             self.onboard_samples, self.lead_samples, self.chunk_samples, self.update_latency_s,
             "" if line is None else line.line, line is not None and line.watchdog,
+            "" if self.ready_line is None else self.ready_line.line,
         )  # fmt: skip
 
     def stop(self) -> None:
@@ -469,6 +517,8 @@ class NidaqCoilOutput:
         self._write_zero_on_demand()
         if self.enable_line is not None:
             self.enable_line.disable()
+        if self.ready_line is not None:
+            self.ready_line.close()
 
     def _write_zero_on_demand(self) -> None:
         # No driver, the device gone or the connection to it closed (ValueError): nothing can

@@ -124,7 +124,7 @@ class SimulatedCoilOutput:
             "simulated model (in the rig's process)", "Maxon ADS 50/5 model ×3",
             self.rate_hz, self.rate_hz,
             self.lead_samples + self.chunk_samples, None, self.lead_samples,
-            self.chunk_samples, self.update_latency_s, "", False,
+            self.chunk_samples, self.update_latency_s, "", False, "",
         )  # fmt: skip
 
     @property

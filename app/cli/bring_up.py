@@ -135,8 +135,13 @@ def _coils(coils: CoilOutput, config: RigConfig) -> Iterator[Finding]:
         f"{said}; over {MAX_FRAMES_TO_COIL:g}: shorten [daq] chunk_ms and lead_ms",
     )  # fmt: skip
     yield _watchdog(up.enable_line, up.watchdog_armed, config.coils.simulated)
+    yield _judged(
+        "coils", "Ready line", up.ready_line or None, bool(up.ready_line) or config.coils.simulated,
+        "read at every check" if up.ready_line else "not wired (simulated)",
+        "not wired: an amplifier's over-current or over-temperature trip stays invisible",
+    )  # fmt: skip
     coils.check()
-    yield Finding("coils", "stream", "running", "pass", "no fault, watchdog not expired")
+    yield Finding("coils", "stream", "running", "pass", "no fault, watchdog not expired, ready")
 
 
 def _watchdog(line: str, armed: bool, simulated: bool) -> Finding:

@@ -21,11 +21,13 @@ while for the writer, so a loop in virtual time is lockstep with its writer. Eve
 samples played goes to the listeners (the twin's amplifier feed, the tests' output history).
 Faults can be injected: an underflow, writes that time out, the device removed, a channel stuck.
 
-Digital output lines ("Dev1/port0/line0") are written on demand. A device with a watchdog timer
-(the PCIe-6738, not the M Series PCI-6259) runs watchdog tasks: started, each must be reset
-within its timeout, else it expires and drives its lines to their expiration states; writes
-to those lines fail (-200678), and so does resetting it (-200644), until the expiration is
-cleared, the task cleared or the device reset.
+Digital output lines ("Dev1/port0/line0") are written on demand; digital input channels read,
+on demand, the level on their line: what a device outside drives there (`drive_input`: an
+amplifier's Ready output), else what the card drives, else low (the lines' pull-downs). A
+device with a watchdog timer (the PCIe-6738, not the M Series PCI-6259) runs watchdog tasks:
+started, each must be reset within its timeout, else it expires and drives its lines to their
+expiration states; writes to those lines fail (-200678), and so does resetting it (-200644),
+until the expiration is cleared, the task cleared or the device reset.
 """
 
 from __future__ import annotations
@@ -219,7 +221,8 @@ class SimulatedDaqmx:
         self.history: dict[str, deque[tuple[float, float, NDArray[np.float64]]]] = {}
         self.faults: dict[str, set[DeviceFault]] = {name: set() for name in self.devices}
         self.stuck_v: dict[str, float] = {}  # physical channel → the value it is stuck at
-        self.lines: dict[str, bool] = {}  # digital line → its level
+        self.lines: dict[str, bool] = {}  # digital line → the level the card drives
+        self.driven: dict[str, bool] = {}  # digital line → the level a device outside drives
         self._unnamed = itertools.count()
         self._changed = threading.Condition(threading.RLock())
 
@@ -450,6 +453,32 @@ class SimulatedDaqmx:
                     raise DaqmxError(PHYSICAL_CHAN_DOES_NOT_EXIST, f"{line} is not a line.")
                 task.channels.append(Channel(line, assigned or line, 0.0, 1.0))
                 self.lines.setdefault(line, False)
+
+    def add_di_channels(self, name: str, lines: str, assigned: str) -> None:
+        """Input channels, one per line."""
+        with self._changed:
+            task = self.task(name)
+            for line in self.physical_channels(lines):
+                if "/port0/line" not in line:
+                    raise DaqmxError(PHYSICAL_CHAN_DOES_NOT_EXIST, f"{line} is not a line.")
+                task.channels.append(Channel(line, assigned or line, 0.0, 1.0))
+
+    def read_lines(self, name: str) -> list[bool]:
+        """Each of the task's lines' level now (on demand: one sample)."""
+        with self._changed:
+            task = self.task(name)
+            self._check_device(task)
+            self._expire_watchdogs()
+            return [self.level(c.physical) for c in task.channels]
+
+    def level(self, line: str) -> bool:
+        return self.driven.get(line, self.lines.get(line, False))
+
+    def drive_input(self, line: str, level: bool) -> None:
+        """A device outside drives `line` (an amplifier's Ready output, say)."""
+        with self._changed:
+            (physical,) = self.physical_channels(line)
+            self.driven[physical] = level
 
     def write_lines(self, name: str, levels: NDArray[np.bool_], auto_start: bool) -> int:
         """Levels (n, channels) on the task's lines, on demand: the last sample holds."""

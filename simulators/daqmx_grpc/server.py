@@ -256,6 +256,27 @@ class DaqmxServicer(nidaqmx_pb2_grpc.NiDAQmxServicer):  # type: ignore[misc]
         )
         return pb.CreateDOChanResponse()
 
+    @_daqmx
+    def CreateDIChan(self, request: Any, context: Any) -> Any:
+        which = request.WhichOneof("line_grouping_enum")
+        per_line = not which or int(getattr(request, which)) == CHAN_PER_LINE
+        if not per_line and len(self.daqmx.physical_channels(request.lines)) > 1:
+            raise DaqmxError(INVALID_ATTRIBUTE_VALUE, "Group several lines one channel per line.")
+        self.daqmx.add_di_channels(
+            request.task.name, request.lines, request.name_to_assign_to_lines
+        )
+        return pb.CreateDIChanResponse()
+
+    @_daqmx
+    def ReadDigitalLines(self, request: Any, context: Any) -> Any:
+        """On demand: the lines' levels now, one sample a channel."""
+        levels = self.daqmx.read_lines(request.task.name)
+        return pb.ReadDigitalLinesResponse(
+            read_array=bytes(int(level) for level in levels),
+            samps_per_chan_read=1,
+            num_bytes_per_samp=1,
+        )
+
     def _channels(self, request: Any) -> list[Any]:
         return self.daqmx.task_channels(request.task.name, request.channel)
 

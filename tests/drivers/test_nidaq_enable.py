@@ -85,3 +85,42 @@ def test_a_stream_that_paused_past_the_watchdog_is_a_fault_when_it_resumes(daqmx
     finally:
         output.stop()
         close()
+
+
+def ready_output(address: str):
+    options, close = grpc_session(address)
+    output = NidaqCoilOutput(
+        "Dev1",
+        chunk_s=0.04,
+        lead_s=0.08,
+        task_factory=functools.partial(nidaqmx.Task, grpc_options=options),
+        ready_line="port0/line1",
+    )
+    return output, close
+
+
+def test_an_amplifier_trip_on_the_ready_line_is_a_fault(daqmx, server):
+    """The ADS 50/5 latches Ready low on over-current or over-temperature and stops driving:
+    unread, the engine steered on with no current in the coils."""
+    daqmx.drive_input("Dev1/port0/line1", True)
+    output, close = ready_output(server.address)
+    try:
+        output.start()
+        output.check()
+        daqmx.drive_input("Dev1/port0/line1", False)  # the trip
+        with pytest.raises(InstrumentError, match=r"Ready output \(Dev1/port0/line1\) is low"):
+            output.check()
+    finally:
+        output.stop()
+        close()
+
+
+def test_tripped_amplifiers_refuse_the_start_and_leave_no_task(daqmx, server):
+    output, close = ready_output(server.address)  # nothing drives Ready: the pull-down, low
+    try:
+        with pytest.raises(InstrumentError, match="Ready output"):
+            output.start()
+        assert daqmx.tasks == {}
+        assert [daqmx.output(f"Dev1/ao{k}") for k in range(3)] == [0.0, 0.0, 0.0]
+    finally:
+        close()

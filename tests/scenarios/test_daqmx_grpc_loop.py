@@ -56,3 +56,16 @@ def test_a_fault_of_the_device_is_a_fault_of_the_engine_with_outputs_at_zero(fau
     assert outputs == [0.0, 0.0, 0.0]
     assert currents.amplitude_a == (0.0, 0.0, 0.0)  # the amplifiers see no drive
     assert currents.offset_a == (0.0, 0.0, 0.0)
+
+
+def test_an_amplifier_trip_is_a_fault_of_the_engine_within_a_second():
+    coils = GRPC | {"ready_line": "port0/line1"}
+    config = RigConfig.model_validate({"coils": coils, "swimmer": {"start_mm": (9.0, 0.0, 0.0)}})
+    with assemble(config) as rig:
+        engine = Engine(rig)
+        engine.submit(Start())
+        assert run(engine, 1.5)[-1].mode == Mode.START  # ready: read once a second, in order
+        rig.simulated_daqmx.drive_input("Dev1/port0/line1", False)  # over-temperature, say
+        snapshots = run(engine, 1.1)
+    assert snapshots[-1].mode == Mode.FAULT
+    assert "Ready output (Dev1/port0/line1) is low" in engine.fault
