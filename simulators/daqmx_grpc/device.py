@@ -444,24 +444,16 @@ class SimulatedDaqmx:
 
     # --- digital lines and the watchdog ---------------------------------------------------
 
-    def add_do_channels(self, name: str, lines: str, assigned: str) -> None:
-        """One channel per line (DAQmx's ChanPerLine grouping)."""
+    def add_line_channels(self, name: str, lines: str, assigned: str, output: bool) -> None:
+        """Output or input channels, one per line (DAQmx's ChanPerLine grouping)."""
         with self._changed:
             task = self.task(name)
             for line in self.physical_channels(lines):
                 if "/port0/line" not in line:
                     raise DaqmxError(PHYSICAL_CHAN_DOES_NOT_EXIST, f"{line} is not a line.")
                 task.channels.append(Channel(line, assigned or line, 0.0, 1.0))
-                self.lines.setdefault(line, False)
-
-    def add_di_channels(self, name: str, lines: str, assigned: str) -> None:
-        """Input channels, one per line."""
-        with self._changed:
-            task = self.task(name)
-            for line in self.physical_channels(lines):
-                if "/port0/line" not in line:
-                    raise DaqmxError(PHYSICAL_CHAN_DOES_NOT_EXIST, f"{line} is not a line.")
-                task.channels.append(Channel(line, assigned or line, 0.0, 1.0))
+                if output:
+                    self.lines.setdefault(line, False)
 
     def read_lines(self, name: str) -> list[bool]:
         """Each of the task's lines' level now (on demand: one sample)."""

@@ -247,25 +247,22 @@ class DaqmxServicer(nidaqmx_pb2_grpc.NiDAQmxServicer):  # type: ignore[misc]
 
     @_daqmx
     def CreateDOChan(self, request: Any, context: Any) -> Any:
-        which = request.WhichOneof("line_grouping_enum")
-        per_line = not which or int(getattr(request, which)) == CHAN_PER_LINE
-        if not per_line and len(self.daqmx.physical_channels(request.lines)) > 1:
-            raise DaqmxError(INVALID_ATTRIBUTE_VALUE, "Group several lines one channel per line.")
-        self.daqmx.add_do_channels(
-            request.task.name, request.lines, request.name_to_assign_to_lines
-        )
+        self._add_lines(request, output=True)
         return pb.CreateDOChanResponse()
 
     @_daqmx
     def CreateDIChan(self, request: Any, context: Any) -> Any:
+        self._add_lines(request, output=False)
+        return pb.CreateDIChanResponse()
+
+    def _add_lines(self, request: Any, output: bool) -> None:
         which = request.WhichOneof("line_grouping_enum")
         per_line = not which or int(getattr(request, which)) == CHAN_PER_LINE
         if not per_line and len(self.daqmx.physical_channels(request.lines)) > 1:
             raise DaqmxError(INVALID_ATTRIBUTE_VALUE, "Group several lines one channel per line.")
-        self.daqmx.add_di_channels(
-            request.task.name, request.lines, request.name_to_assign_to_lines
+        self.daqmx.add_line_channels(
+            request.task.name, request.lines, request.name_to_assign_to_lines, output
         )
-        return pb.CreateDIChanResponse()
 
     @_daqmx
     def ReadDigitalLines(self, request: Any, context: Any) -> Any:
