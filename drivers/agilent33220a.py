@@ -6,14 +6,14 @@ Any VISA resource works: `USB0::0x0957::0x0407::<serial>::INSTR` (pyusb), `GPIB0
 `InstrumentError`. Every setting is followed by draining `SYSTem:ERRor?`; any error the
 instrument reports is raised with its own words, after switching the output off.
 
-Opening clears the device (a stale answer of an earlier session cannot answer the next query)
-and puts it in the known state `KNOWN_STATE`: sine, Vpp, the load, triggered burst, no
-modulation, no sweep. Those settings decide the output as much as the amplitude does (a gated
-square wave in Vrms into a high-Z setting is 51× the sine asked for), so every read-back checks
-them too: changed behind helixlab's back, the output is switched off and it is an error.
-`apply` configures with the output off, rounds toward zero to the instrument's resolution (never
-above what the limits passed), reads every value back, and only then switches the output on as
-asked. After an I/O failure the next call reconnects.
+Opening clears the device where a session can leave an answer behind (VXI-11, USB, GPIB: a
+stale answer cannot answer the next query) and puts it in the known state `KNOWN_STATE`: sine,
+Vpp, the load, triggered burst, no modulation, no sweep. Those settings decide the output as
+much as the amplitude does (a gated square wave in Vrms into a high-Z setting is 51× the sine
+asked for), so every read-back checks them too: changed behind helixlab's back, the output is
+switched off and it is an error. `apply` configures with the output off, rounds toward zero to
+the instrument's resolution (never above what the limits passed), reads every value back, and
+only then switches the output on as asked. After an I/O failure the next call reconnects.
 """
 
 from __future__ import annotations
@@ -98,8 +98,16 @@ class Agilent33220A:
     # --- session ------------------------------------------------------------------------
 
     def open(self) -> str:
-        """Connect, clear the device, check it is a 33220A, and put it in the known state,
-        output off."""
+        """Connect, check it is a 33220A, switch its output off, and put it in the known
+        state."""
+        identity = self.open_silenced()
+        self._set_known_state()
+        return identity
+
+    def open_silenced(self) -> str:
+        """Connect (clearing the device), check it is a 33220A and switch its output off,
+        nothing more: what the supervisor's making safe needs, which must not wait for the
+        known state's settings."""
         try:
             if self._rm is None:
                 self._rm = pyvisa.ResourceManager("@py")
@@ -125,7 +133,6 @@ class Agilent33220A:
         self.identity = identity
         self._send("*CLS")
         self._set("OUTP OFF")
-        self._set_known_state()
         return identity
 
     def _set_known_state(self) -> None:
@@ -207,6 +214,10 @@ class Agilent33220A:
 
     def output_off(self) -> None:
         self._set("OUTP OFF")
+
+    def output_is_on(self) -> bool:
+        """The output's state alone (the supervisor's read-back after `open_silenced`)."""
+        return self._query("OUTP?") == "1"
 
     def apply(self, settings: GeneratorSettings) -> GeneratorSettings:
         """Make `settings` (rounded toward zero to the instrument's resolution) its state and
@@ -324,8 +335,12 @@ def _toward_zero(value: float, digits: int) -> float:
 
 
 def _clear(session: pyvisa.resources.MessageBasedResource) -> None:
-    """Device clear (VXI-11, USB-TMC, GPIB; a raw socket drains what is pending); a transport
-    without one is fresh at open anyway."""
+    """Device clear on VXI-11, USB-TMC and GPIB, where the instrument's output queue outlives a
+    session (an answer to a query that timed out would answer the next one). A raw socket is a
+    new TCP connection at every open, holding nothing of an earlier one: pyvisa-py's socket
+    "clear" only waits 100 ms for data on it, which would only delay making safe."""
+    if session.resource_name.upper().endswith("::SOCKET"):
+        return
     try:
         session.clear()
     except VisaIOError as error:

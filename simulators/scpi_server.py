@@ -8,9 +8,8 @@ that, once the rig's driver has connected, its process listens on no TCP port at
 
 Fault injection for reliability tests: `disconnect()` drops every connection and refuses new
 ones (an unplugged instrument), `freeze()` keeps connections but answers nothing (queries time
-out), `restore()` ends either; `leave_stale_answer(text)` has the next connection find an answer
-waiting in the output queue (what a query that timed out leaves behind on USB or GPIB). Errors
-the instrument itself reports are injected on the instrument (`push_error`).
+out), `restore()` ends either. Errors the instrument itself reports are injected on the
+instrument (`push_error`).
 """
 
 from __future__ import annotations
@@ -73,11 +72,6 @@ class _Handler(socketserver.StreamRequestHandler):
             return
         server.track(self.request, add=True)
         try:
-            with server.lock:
-                stale, server.stale_answers = server.stale_answers, []
-            for answer in stale:
-                self.wfile.write(answer.encode("ascii") + b"\n")
-            self.wfile.flush()
             flags = (server.disconnected, server.frozen)
             serve_lines(self.rfile, self.wfile, server.instrument, *flags)
         finally:
@@ -93,16 +87,15 @@ class _Server(socketserver.ThreadingTCPServer):
         self.instrument = instrument
         self.disconnected = threading.Event()
         self.frozen = threading.Event()
-        self.stale_answers: list[str] = []
         self._clients: set[socket.socket] = set()
-        self.lock = threading.Lock()
+        self._lock = threading.Lock()
 
     def track(self, client: socket.socket, add: bool) -> None:
-        with self.lock:
+        with self._lock:
             (self._clients.add if add else self._clients.discard)(client)
 
     def drop_clients(self) -> None:
-        with self.lock:
+        with self._lock:
             clients, self._clients = list(self._clients), set()
         for client in clients:
             with contextlib.suppress(OSError):  # already gone
@@ -268,7 +261,3 @@ class ScpiServer:
     def restore(self) -> None:
         self._server.disconnected.clear()
         self._server.frozen.clear()
-
-    def leave_stale_answer(self, answer: str) -> None:
-        with self._server.lock:
-            self._server.stale_answers.append(answer)

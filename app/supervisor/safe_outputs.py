@@ -36,8 +36,8 @@ def _generator_off(config: RigConfig) -> str:
         g.visa_resource, load_ohm=g.load_ohm, timeout_s=min(g.timeout_s, GENERATOR_TIMEOUT_S)
     )
     try:
-        driver.open()  # *CLS, OUTP OFF, then the known state
-        if driver.read_settings().output_on:
+        driver.open_silenced()  # *CLS and OUTP OFF, nothing else: the coils are next
+        if driver.output_is_on():
             return f"generator at {g.visa_resource}: OUTPUT STILL ON after OUTP OFF"
         return f"generator at {g.visa_resource}: output off (read back)"
     except InstrumentError as error:

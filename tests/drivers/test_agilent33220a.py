@@ -208,14 +208,17 @@ def test_open_sets_every_setting_of_the_known_state(sim):
 # --- the transport -------------------------------------------------------------------------
 
 
-def test_a_stale_answer_waiting_at_open_is_cleared(sim):
-    """An answer left from an earlier session (a query that timed out) would be read as the
-    next query's: *IDN? would read it and the instrument be refused."""
-    _, server = sim
-    server.leave_stale_answer("+3.500000000000000E+06")
+def test_the_supervisors_silenced_open_switches_the_output_off_and_sets_nothing_else(sim):
+    """Making safe must not wait for the known state's nine settings: the coils are next."""
+    instrument, server = sim
+    instrument.execute("FUNC SQU;:OUTP ON")
     generator = Agilent33220A(server.visa_resource, timeout_s=0.5)
-    assert generator.open().startswith("Agilent Technologies,33220A,")
-    generator.close()
+    generator.open_silenced()
+    try:
+        assert not generator.output_is_on()
+        assert (instrument.output.output_on, instrument.output.function) == (False, "SQU")
+    finally:
+        generator.close()
 
 
 @pytest.mark.parametrize(
