@@ -216,6 +216,10 @@ class EnableLine:
                 watchdog.close()
 
 
+class StreamStalledError(Exception):
+    """The card stopped generating while the stream waited on it."""
+
+
 class ReadyLine:
     """The amplifiers' Ready output on a digital input line, read on demand."""
 
@@ -429,13 +433,25 @@ class NidaqCoilOutput:
         return int(self._task.out_stream.total_samp_per_chan_generated)
 
     def _wait_for_lead(self) -> None:
-        """Until at most `lead_samples` written samples are left unplayed."""
+        """Until at most `lead_samples` written samples are left unplayed; `StreamStalledError` if
+        the card generates nothing for the write timeout (its sample clock has stopped: a
+        blocking writer would have timed out in its write, this one would wait for ever)."""
+        progress = (self._generated(), time.monotonic())
         while self._running.is_set():
-            unplayed = self._next_sample - self._generated()
+            generated = self._generated()
             if self.enable_line is not None:
                 self.enable_line.streamed()
+            unplayed = self._next_sample - generated
             if unplayed <= self.lead_samples:
                 return
+            now_s = time.monotonic()
+            if generated != progress[0]:
+                progress = (generated, now_s)
+            elif now_s - progress[1] > self._timeout_s:
+                raise StreamStalledError(
+                    f"the card generated no sample for {now_s - progress[1]:.1f} s with "
+                    f"{unplayed} to play: its sample clock has stopped"
+                )
             time.sleep((unplayed - self.lead_samples) / self.rate_hz)
 
     def _wait_until_generated(self, sample: int) -> None:
@@ -457,7 +473,7 @@ class NidaqCoilOutput:
                 self._writer.write_many_sample(self._next_chunk(), timeout=self._timeout_s)
                 if self.enable_line is not None:
                     self.enable_line.streamed()
-            except nidaqmx.errors.Error as error:
+            except (nidaqmx.errors.Error, StreamStalledError) as error:
                 self._fail(error)
                 return
             self._after_write()

@@ -8,7 +8,11 @@ from pathlib import Path
 HELIXLAB = Path(sys.executable).with_name("helixlab")
 
 
-def helixlab(*args: str) -> subprocess.CompletedProcess[str]:
+def helixlab(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [str(HELIXLAB), *args], capture_output=True, text=True, timeout=600, env=os.environ
+        [str(HELIXLAB), *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=os.environ if env is None else env,
     )

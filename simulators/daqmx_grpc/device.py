@@ -70,6 +70,7 @@ ZERO_VOLTS, MAINTAIN_EXISTING_VALUE = 12526, 12528
 ALLOW_REGENERATION, DONT_ALLOW_REGENERATION = 10097, 10158
 
 HISTORY_S = 30.0  # output history kept per channel, in simulated seconds
+RUN_FREE_GRACE_S = 0.2  # from lockstep to the wall clock: a writer's time to write its lead
 
 
 class DaqmxError(Exception):
@@ -726,10 +727,13 @@ class SimulatedDaqmx:
 
     def run_free(self) -> None:
         """From a stepped clock to the wall clock, from the time reached: what is queued plays
-        out without the simulation (a rig closing: the ramp down still reaches the outputs)."""
+        out without the simulation (a rig closing: the ramp down still reaches the outputs).
+        In lockstep a generation plays exactly what its writer has supplied, so a writer that
+        keeps a lead ahead of the card may have none left at this moment: the wall clock starts
+        `RUN_FREE_GRACE_S` behind, the time a writer needs to write its lead again."""
         with self._changed:
             if isinstance(self.clock, SteppedTime):
-                self.clock = WallTime(self.clock.time_s)
+                self.clock = WallTime(self.clock.time_s - RUN_FREE_GRACE_S)
             self._changed.notify_all()
 
     def _update(self, task: Task) -> None:

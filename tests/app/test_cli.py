@@ -2,6 +2,7 @@
 
 import json
 import math
+import os
 import re
 import socket
 import subprocess
@@ -235,9 +236,11 @@ def test_check_rig_reports_the_cards_fifo_its_divider_and_its_watchdog(tmp_path)
 
 
 def test_check_rig_says_why_real_hardware_did_not_come_up():
-    done = helixlab(
-        "check-rig", "--config", str(Path(__file__).parents[2] / "config" / "lab.example.toml")
-    )
+    """The lab's example on this machine: no NI driver, no USB generator, no camera (pylon's
+    emulator, which the camera tests switch on for the whole session, left off)."""
+    no_emulator = {k: v for k, v in os.environ.items() if k != "PYLON_CAMEMU"}
+    lab_example = Path(__file__).parents[2] / "config" / "lab.example.toml"
+    done = helixlab("check-rig", "--config", str(lab_example), env=no_emulator)
     assert done.returncode == 1
     assert "FAIL  rig: assembly" in done.stdout
     # then each real instrument by itself: every problem said, not only the first

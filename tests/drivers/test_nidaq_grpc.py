@@ -158,7 +158,6 @@ def test_the_sample_rate_is_the_one_the_cards_divider_made(server, daqmx):
     ("fault", "code"),
     [
         (DeviceFault.UNDERFLOW, DAQmxErrors.GEN_STOPPED_TO_PREVENT_REGEN_OF_OLD_SAMPLES),
-        (DeviceFault.TIMEOUT, DAQmxErrors.SAMPLES_CAN_NOT_YET_BE_WRITTEN),
         (DeviceFault.REMOVED, DAQmxErrors.DEVICE_REMOVED),
     ],
 )
@@ -177,6 +176,31 @@ def test_a_device_fault_stops_the_output_with_its_daqmx_code(coils, daqmx, fault
     error = wait_for(refused, timeout_s=10.0)
     assert f"Status Code: {code.value}" in str(error)
     assert error.__cause__.error_code == code.value
+    assert [daqmx.output(c) for c in CHANNELS] == [0.0, 0.0, 0.0]
+
+
+def test_a_card_whose_clock_stopped_is_a_fault_not_a_writer_waiting_for_ever(coils, daqmx):
+    """The card generates nothing more (its sample clock stopped): a writer that waits for the
+    card to play its lead would wait for ever, the outputs held where they were."""
+    coils.apply(rotating(2.0))
+    time.sleep(0.1)
+    daqmx.inject(DeviceFault.TIMEOUT)
+
+    def refused():
+        try:
+            coils.apply(rotating(2.0))
+        except InstrumentError as error:
+            return error
+        return None
+
+    error = wait_for(refused, timeout_s=10.0)
+    # the write that waited for room timed out (DAQmx's -200292), or the writer, waiting for
+    # the card to play its lead, saw nothing generated
+    stopped = (
+        f"Status Code: {DAQmxErrors.SAMPLES_CAN_NOT_YET_BE_WRITTEN.value}",
+        "generated no sample",
+    )
+    assert any(words in str(error) for words in stopped), error
     assert [daqmx.output(c) for c in CHANNELS] == [0.0, 0.0, 0.0]
 
 

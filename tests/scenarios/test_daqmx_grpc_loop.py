@@ -14,6 +14,12 @@ from app.rig import assemble
 from tests.scenarios.test_closed_loop import run, run_while
 
 GRPC = {"backend": "daqmx-grpc"}
+# The card's clock stopped: the write that waits for room times out (DAQmx's -200292), or the
+# writer, waiting for the card to play its lead, sees nothing generated: either is the fault.
+CLOCK_STOPPED = (
+    f"Status Code: {DAQmxErrors.SAMPLES_CAN_NOT_YET_BE_WRITTEN.value}",
+    "generated no sample for",
+)
 
 
 def test_initialize_reaches_its_target_with_the_coils_on_the_grpc_path():
@@ -33,14 +39,17 @@ def test_initialize_reaches_its_target_with_the_coils_on_the_grpc_path():
 
 
 @pytest.mark.parametrize(
-    ("fault", "code"),
+    ("fault", "said"),
     [
-        ("underflow", DAQmxErrors.GEN_STOPPED_TO_PREVENT_REGEN_OF_OLD_SAMPLES),
-        ("timeout", DAQmxErrors.SAMPLES_CAN_NOT_YET_BE_WRITTEN),
-        ("removed", DAQmxErrors.DEVICE_REMOVED),
+        (
+            "underflow",
+            (f"Status Code: {DAQmxErrors.GEN_STOPPED_TO_PREVENT_REGEN_OF_OLD_SAMPLES.value}",),
+        ),
+        ("timeout", CLOCK_STOPPED),
+        ("removed", (f"Status Code: {DAQmxErrors.DEVICE_REMOVED.value}",)),
     ],
 )
-def test_a_fault_of_the_device_is_a_fault_of_the_engine_with_outputs_at_zero(fault, code):
+def test_a_fault_of_the_device_is_a_fault_of_the_engine_with_outputs_at_zero(fault, said):
     coils = GRPC | {"faults": [{"at_s": 1.0, "fault": fault}]}
     config = RigConfig.model_validate({"coils": coils, "swimmer": {"start_mm": (9.0, 0.0, 0.0)}})
     with assemble(config) as rig:
@@ -52,7 +61,7 @@ def test_a_fault_of_the_device_is_a_fault_of_the_engine_with_outputs_at_zero(fau
         outputs = [rig.simulated_daqmx.output(f"Dev1/ao{k}") for k in range(3)]
         currents = rig.twin.coil_currents
     assert snapshots[-1].mode == Mode.FAULT
-    assert f"Status Code: {code.value}" in engine.fault
+    assert any(words in engine.fault for words in said), engine.fault
     assert outputs == [0.0, 0.0, 0.0]
     assert currents.amplitude_a == (0.0, 0.0, 0.0)  # the amplifiers see no drive
     assert currents.offset_a == (0.0, 0.0, 0.0)

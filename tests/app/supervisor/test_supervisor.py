@@ -40,8 +40,18 @@ def in_acoustic(port: int) -> str:
         return wait_for(lambda: api.get("/state").json()["active_run"])
 
 
-def time_to_safe(instruments: OutputBoxes, since_s: float) -> float:
-    wait_for(lambda: instruments.safe, timeout_s=10, interval_s=0.002)
+def time_to_safe(instruments: OutputBoxes, since_s: float, supervisor) -> float:
+    """Seconds from `since_s` until every output is safe; a failure says which was not, and
+    what the supervisor did."""
+    try:
+        wait_for(lambda: instruments.safe, timeout_s=10, interval_s=0.002)
+    except AssertionError:
+        state = (instruments.generator.output.output_on, instruments.coils_v,
+                 instruments.amplifiers_enabled)  # fmt: skip
+        log = supervisor.log_path.read_text()[-3000:]
+        raise AssertionError(
+            f"not safe in 10 s: (output on, coils V, enabled) {state}\n{log}"
+        ) from None
     return time.monotonic() - since_s
 
 
@@ -96,7 +106,7 @@ def test_a_dead_or_hung_server_leaves_every_output_safe_within_1_s(
         assert instruments.amplifiers_enabled
         killed_at = time.monotonic()
         os.kill(rig_pid(supervisor), how)
-        assert time_to_safe(instruments, killed_at) < SAFE_WITHIN_S
+        assert time_to_safe(instruments, killed_at, supervisor) < SAFE_WITHIN_S
         assert supervisor.wait(timeout=10) == 1
     finally:
         stop_server(supervisor)
@@ -109,7 +119,7 @@ def test_an_engine_blocked_on_purpose_is_killed_and_made_safe_within_1_s(tmp_pat
         run_id = in_acoustic(port)
         # the coil stream goes on beating: only the engine's steps stop
         stalled_at = time.monotonic() + 0.5
-        assert time_to_safe(instruments, stalled_at) < SAFE_WITHIN_S
+        assert time_to_safe(instruments, stalled_at, supervisor) < SAFE_WITHIN_S
         assert supervisor.wait(timeout=10) == 1
     finally:
         stop_server(supervisor)
@@ -122,7 +132,7 @@ def test_sigterm_stops_server_and_supervisor_in_order(tmp_path, instruments):
         in_acoustic(port)
         asked_at = time.monotonic()
         supervisor.send_signal(signal.SIGTERM)
-        assert time_to_safe(instruments, asked_at) < SAFE_WITHIN_S
+        assert time_to_safe(instruments, asked_at, supervisor) < SAFE_WITHIN_S
         assert supervisor.wait(timeout=10) == 0
         assert time.monotonic() - asked_at < 5.0
     finally:
