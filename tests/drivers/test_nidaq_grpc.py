@@ -154,6 +154,22 @@ def test_the_sample_rate_is_the_one_the_cards_divider_made(server, daqmx):
     assert fit[0] / (2 * np.pi) == pytest.approx(50.0, rel=1e-7)
 
 
+def refusal_after(coils: NidaqCoilOutput, daqmx, fault: DeviceFault) -> InstrumentError:
+    """The error the coil output answers with once the device has suffered `fault`."""
+    coils.apply(rotating(2.0))
+    time.sleep(0.1)
+    daqmx.inject(fault)
+
+    def refused() -> InstrumentError | None:
+        try:
+            coils.apply(rotating(2.0))
+        except InstrumentError as error:
+            return error
+        return None
+
+    return wait_for(refused, timeout_s=10.0)
+
+
 @pytest.mark.parametrize(
     ("fault", "code"),
     [
@@ -162,18 +178,7 @@ def test_the_sample_rate_is_the_one_the_cards_divider_made(server, daqmx):
     ],
 )
 def test_a_device_fault_stops_the_output_with_its_daqmx_code(coils, daqmx, fault, code):
-    coils.apply(rotating(2.0))
-    time.sleep(0.1)
-    daqmx.inject(fault)
-
-    def refused():
-        try:
-            coils.apply(rotating(2.0))
-        except InstrumentError as error:
-            return error
-        return None
-
-    error = wait_for(refused, timeout_s=10.0)
+    error = refusal_after(coils, daqmx, fault)
     assert f"Status Code: {code.value}" in str(error)
     assert error.__cause__.error_code == code.value
     assert [daqmx.output(c) for c in CHANNELS] == [0.0, 0.0, 0.0]
@@ -182,18 +187,7 @@ def test_a_device_fault_stops_the_output_with_its_daqmx_code(coils, daqmx, fault
 def test_a_card_whose_clock_stopped_is_a_fault_not_a_writer_waiting_for_ever(coils, daqmx):
     """The card generates nothing more (its sample clock stopped): a writer that waits for the
     card to play its lead would wait for ever, the outputs held where they were."""
-    coils.apply(rotating(2.0))
-    time.sleep(0.1)
-    daqmx.inject(DeviceFault.TIMEOUT)
-
-    def refused():
-        try:
-            coils.apply(rotating(2.0))
-        except InstrumentError as error:
-            return error
-        return None
-
-    error = wait_for(refused, timeout_s=10.0)
+    error = refusal_after(coils, daqmx, DeviceFault.TIMEOUT)
     # the write that waited for room timed out (DAQmx's -200292), or the writer, waiting for
     # the card to play its lead, saw nothing generated
     stopped = (
