@@ -78,15 +78,20 @@ class CoilsConfig(Model):
         return (self.x, self.y, self.z)
 
 
+MIN_LEAD_MS, MAX_LEAD_MS = 4.0, 30.0  # the default lead: the scheduler's worst, the old default
+
+
 class DaqConfig(Model):
     """The coil output's stream. A new waveform reaches the outputs within lead + chunk (the
     samples left unplayed when the next chunk is written, and that chunk); the lead must ride
-    through the writer's worst pause, or the card underflows. The writer is a thread of the
-    rig's process: it shares the GIL with the engine, whose longest pauses in the served rig
-    were 30-40 ms (the heartbeat's gaps in `make bench`). Unset, both follow the path to the
-    card: the local NI-DAQmx driver 2 and 30 ms (frame → coil under two frames at 30 fps, not
-    at 143 fps: check-rig says so); through a gRPC device server (two RPCs per chunk, and a
-    server that may share the machine) 10 and 60 ms."""
+    through the writer's worst pause, or the card underflows. The writer streams from a process
+    of its own (`drivers.nidaq_streamer`), so its pauses are the scheduler's, not the engine's.
+
+    Unset, both follow the frame rate and the path to the card. With the local NI-DAQmx
+    driver, frame → coil stays under two frames (one to see and act, then lead + chunk within
+    the next): a 1 ms chunk above 50 fps (else 2 ms), and a lead of a frame less the chunk and
+    1 ms, between 4 and 30 ms (143 fps: 1 + 5 ms; 30 fps: 2 + 30 ms). Through a gRPC device
+    server (two RPCs per chunk, and a server that may share the machine) 10 and 60 ms."""
 
     device: str = "Dev1"
     rate_hz: Positive = 20_000.0
@@ -95,9 +100,14 @@ class DaqConfig(Model):
     ramp_ms: Positive = 50.0
     range_v: Positive = 10.0
 
-    def stream_ms(self, through_grpc: bool) -> tuple[float, float]:
-        """(chunk, lead) in ms for this path to the card."""
-        chunk_ms, lead_ms = (10.0, 60.0) if through_grpc else (2.0, 30.0)
+    def stream_ms(self, through_grpc: bool, fps: float) -> tuple[float, float]:
+        """(chunk, lead) in ms for this path to the card and this camera's frame rate."""
+        if through_grpc:
+            chunk_ms, lead_ms = 10.0, 60.0
+        else:
+            period_ms = 1e3 / fps
+            chunk_ms = 1.0 if period_ms < 20.0 else 2.0
+            lead_ms = min(max(period_ms - chunk_ms - 1.0, MIN_LEAD_MS), MAX_LEAD_MS)
         return self.chunk_ms or chunk_ms, self.lead_ms or lead_ms
 
 

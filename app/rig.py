@@ -230,8 +230,9 @@ def assemble(
 ) -> Rig:
     """Open every instrument, guarded; on any failure, close what was opened and re-raise.
 
-    `after_coil_write` is the supervisor's heartbeat, called after each chunk the NI coil output
-    streams (the in-process model has no stream: `Rig.simulated_coils` says so)."""
+    `after_coil_write` is the supervisor's heartbeat, called (from the streaming process's
+    beats) after the NI coil output's chunks reach the card (the in-process model has no
+    stream: `Rig.simulated_coils` says so)."""
     opened = contextlib.ExitStack()
     try:
         needs_twin = config.coils.simulated or config.camera.backend == "simulated"
@@ -252,7 +253,7 @@ def assemble(
             if twin is None:
                 raise AssertionError("a simulated DAQ device needs the twin")
             daqmx, feed, address = _simulated_daqmx(config, twin, opened)
-        output = make_coil_output(config, twin, address, opened, after_coil_write)
+        output = make_coil_output(config, twin, address, after_coil_write)
         coils = GuardedCoilOutput(output, coil_limits(config))
         simulated_generator = SimulatedGenerator() if config.generator.simulated else None
         camera = make_camera(config, twin, simulated_generator, feed, pace)
@@ -354,7 +355,7 @@ def _simulated_daqmx(
         [f"{d.device}/{a.daq_channel}" for a in c.axes],
         _amplifiers(config),
         frame_period_s=1.0 / config.camera.fps,
-        block_s=d.stream_ms(through_grpc=True)[0] * MM,
+        block_s=d.stream_ms(True, config.camera.fps)[0] * MM,
         faults=[(f.at_s, DeviceFault(f.fault), f.channel, f.value_v) for f in c.faults],
     )
     return daqmx, feed, server.address
@@ -364,43 +365,29 @@ def make_coil_output(
     config: RigConfig,
     twin: Twin | None,
     grpc_address: str,
-    opened: contextlib.ExitStack,
     after_write: Callable[[], None] | None,
 ) -> CoilOutput:
-    """The coil output the configuration names, not started (`opened` closes what it needs)."""
+    """The coil output the configuration names, not started."""
     d, c = config.daq, config.coils
     if c.simulated and c.backend == "model":
         if twin is None:
             raise AssertionError("a simulated coil output needs the twin")
-        chunk_ms, lead_ms = d.stream_ms(through_grpc=False)  # as the lab's local driver
+        chunk_ms, lead_ms = d.stream_ms(False, config.camera.fps)  # as the lab's local driver
         return SimulatedCoilOutput(
             twin, _amplifiers(config), rate_hz=d.rate_hz, chunk_s=chunk_ms * MM,
             lead_s=lead_ms * MM, ramp_s=d.ramp_ms * MM, range_v=d.range_v,
         )  # fmt: skip
-    from drivers.nidaq import NidaqCoilOutput, grpc_session  # nidaqmx: not in every rig
+    from drivers.nidaq_streamer import CoilStreamer, NidaqStreamSpec
 
-    settings: dict[str, Any] = {
-        "enable_line": c.enable_line,
-        "ready_line": c.ready_line,
-        "watchdog_timeout_s": c.enable_watchdog_ms * MM,
-    }
-    if after_write is not None:
-        settings["after_write"] = after_write
-    if grpc_address:
-        options, close_channel = grpc_session(grpc_address)
-        opened.callback(close_channel)
-        settings["grpc_options"] = options
-    chunk_ms, lead_ms = d.stream_ms(through_grpc=bool(grpc_address))
-    return NidaqCoilOutput(
-        d.device,
-        [a.daq_channel for a in c.axes],
-        rate_hz=d.rate_hz,
-        chunk_s=chunk_ms * MM,
-        lead_s=lead_ms * MM,
-        ramp_s=d.ramp_ms * MM,
-        range_v=d.range_v,
-        **settings,
-    )
+    chunk_ms, lead_ms = d.stream_ms(bool(grpc_address), config.camera.fps)
+    x, y, z = (a.daq_channel for a in c.axes)
+    spec = NidaqStreamSpec(
+        d.device, (x, y, z), rate_hz=d.rate_hz, chunk_s=chunk_ms * MM,
+        lead_s=lead_ms * MM, ramp_s=d.ramp_ms * MM, range_v=d.range_v, grpc_address=grpc_address,
+        enable_line=c.enable_line, watchdog_timeout_s=c.enable_watchdog_ms * MM,
+        ready_line=c.ready_line,
+    )  # fmt: skip
+    return CoilStreamer(spec, after_write or (lambda: None))
 
 
 def make_camera(

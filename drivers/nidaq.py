@@ -2,7 +2,9 @@
 
 One task, three analog output channels (±10 V) feeding the coil amplifiers' set-point inputs,
 hardware-timed and continuous, with regeneration off: a background thread computes short
-chunks of the three sines and writes them as the device consumes them.
+chunks of the three sines and writes them as the device consumes them. (The rig runs this
+output in a process of its own, `drivers.nidaq_streamer`, so that the thread has a GIL to
+itself.)
 
 How far ahead of the output the samples are is set by the writer, not left to the buffers:
 with regeneration off a card moves samples from the host buffer into its onboard FIFO whenever

@@ -70,6 +70,14 @@ def rig_pid(supervisor: subprocess.Popen) -> int:
     return _announced(supervisor, "rig")
 
 
+def children(pid: int) -> list[int]:
+    """A process's children, whichever of its threads started them (Linux)."""
+    found = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        found += [int(child) for child in (task / "children").read_text().split()]
+    return found
+
+
 def api_pid(supervisor: subprocess.Popen) -> int:
     """The API's process the supervisor started last."""
     return _announced(supervisor, "API")

@@ -79,11 +79,12 @@ def _alone(config: RigConfig) -> list[Finding]:
 
 
 def _coils_alone(config: RigConfig) -> Iterator[Finding]:
-    with contextlib.ExitStack() as opened:
-        output = make_coil_output(config, None, config.coils.grpc_address, opened, None)
-        output.start()
-        opened.callback(output.stop)
+    output = make_coil_output(config, None, config.coils.grpc_address, None)
+    output.start()
+    try:
         yield from list(_coils(output, config))
+    finally:
+        output.stop()
 
 
 def _generator_alone(config: RigConfig) -> Iterator[Finding]:

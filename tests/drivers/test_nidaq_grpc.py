@@ -49,6 +49,24 @@ def grpc_coils(address: str, rate_hz: float = RATE_HZ) -> tuple[NidaqCoilOutput,
     return output, close_channel
 
 
+def step_delays_s(coils, daqmx, steps: int) -> list[float]:
+    """From 2 V to 3 V and back, `steps` times, then stopped: how long after each step was
+    asked the outputs carried it."""
+    coils.apply(rotating(2.0))
+    time.sleep(0.3)
+    asked_at_s = []
+    for _ in range(steps):
+        asked_at_s.append(daqmx.clock.now_s())
+        coils.apply(rotating(3.0))
+        time.sleep(0.2)
+        coils.apply(rotating(2.0))
+        time.sleep(0.1)
+    coils.stop()  # then looked at: the analysis must not hold the writer off its lead
+    times, y, z = played_yz(daqmx)
+    strong = np.hypot(y, z) > 2.5
+    return [times[np.argmax(strong & (times > asked_s))] - asked_s for asked_s in asked_at_s]
+
+
 @pytest.fixture
 def coils(server):
     output, close_channel = grpc_coils(server.address)
@@ -116,21 +134,8 @@ def test_a_new_waveform_reaches_the_outputs_within_the_latency_reported(coils, d
     the host buffer: with writes that only blocked on a full buffer, the field lagged by buffer
     + FIFO while 30 ms was reported."""
     assert coils.onboard_samples == 8191 // 3
-    coils.apply(rotating(2.0))
-    time.sleep(0.3)
-    asked_at_s = []
-    for _ in range(5):
-        asked_at_s.append(daqmx.clock.now_s())
-        coils.apply(rotating(3.0))
-        time.sleep(0.2)
-        coils.apply(rotating(2.0))
-        time.sleep(0.1)
-    coils.stop()  # then looked at: the analysis must not hold the writer off its lead
-    times, y, z = played_yz(daqmx)
-    strong = np.hypot(y, z) > 2.5
-    for asked_s in asked_at_s:
-        reached_s = times[np.argmax(strong & (times > asked_s))]
-        assert reached_s - asked_s <= coils.update_latency_s + 0.005  # + the RPC's own time
+    for delay_s in step_delays_s(coils, daqmx, steps=5):
+        assert 0 < delay_s <= coils.update_latency_s + 0.005  # + the RPC's own time
     assert coils.update_latency_s == pytest.approx(0.07)
 
 

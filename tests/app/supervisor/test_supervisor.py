@@ -17,7 +17,7 @@ import pytest
 from app.records.catalog import Catalog
 from simulators.output_boxes import OutputBoxes
 from tests.polling import wait_for
-from tests.servers import free_port, rig_pid, start_server, stop_server
+from tests.servers import children, free_port, rig_pid, start_server, stop_server
 
 SAFE_WITHIN_S = 1.0
 
@@ -145,18 +145,25 @@ def test_with_the_supervisor_frozen_too_the_watchdog_timer_drops_the_enable_line
     tmp_path, instruments
 ):
     supervisor, port = supervised(tmp_path, instruments)
+    streamers = []
     try:
         in_acoustic(port)
         wait_for(lambda: any(instruments.coils_v))
         assert instruments.amplifiers_enabled
         supervisor.send_signal(signal.SIGSTOP)  # nothing left to make anything safe: the PC hangs
+        rig = rig_pid(supervisor)
+        streamers = children(rig)  # the coil streamer, which would ramp down by itself
+        for streamer in streamers:
+            os.kill(streamer, signal.SIGSTOP)
         killed_at = time.monotonic()
-        os.kill(rig_pid(supervisor), signal.SIGKILL)
+        os.kill(rig, signal.SIGKILL)
         wait_for(lambda: not instruments.amplifiers_enabled, timeout_s=10, interval_s=0.002)
         assert time.monotonic() - killed_at < SAFE_WITHIN_S  # its timeout: 0.5 s
         # the amplifiers are disabled by the card alone; the generator only software can reach
         assert instruments.generator.output.output_on
         assert any(instruments.coils_v)  # held, but no longer a current
     finally:
+        for streamer in streamers:
+            os.kill(streamer, signal.SIGKILL)
         supervisor.kill()
         supervisor.wait(timeout=10)
