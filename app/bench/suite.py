@@ -12,6 +12,8 @@
 - the camera's rates (`app.bench.rates`): the thesis rig's loop at 30, 75 and 143 fps on the
   wall clock, recording: latency, frames lost, the recording's MB/s.
 - the coils through nidaqmx over gRPC (`app.bench.daqmx`): a write's round trip, loop latency.
+- the coil stream at 143 fps (`app.bench.coil_stream`): how late its writer wakes in the rig's
+  process and in its own, the served rig hovering with its coils on the gRPC path.
 - the served system (`app.bench.server`): frame rate with 20 WebSocket clients, `GET /state`
   latency.
 - the browser panel (`app.bench.panel`): frames and redraws a page sustains, the engine's rate
@@ -35,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from app.bench import coil_stream as bench_coil_stream
 from app.bench import daqmx as bench_daqmx
 from app.bench import loop as bench_loop
 from app.bench import panel as bench_panel
@@ -160,6 +163,7 @@ def run_all(quick: bool = False) -> dict[str, Any]:
     results.update(bench_loop.loop_rate(1.0 if quick else 10.0))
     results.update(bench_rates.rate_benchmarks(1.0 if quick else 30.0, 0.5 if quick else 10.0))
     results.update(bench_daqmx.daqmx_benchmarks(1.0 if quick else 10.0, 20 if quick else 500))
+    results.update(bench_coil_stream.coil_stream_benchmarks(1.0 if quick else 20.0))
     results.update(bench_server.server_benchmarks(1.0 if quick else 10.0))
     results.update(bench_panel.panel_benchmarks(1.0 if quick else 10.0))
     results.update(bench_supervisor.supervisor_benchmarks(1 if quick else 5))

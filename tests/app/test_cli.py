@@ -134,8 +134,11 @@ def test_bench_prints_the_measured_keys():
         "rig_heartbeat_max_gap_ms_operator_flow_thesis",
         "api_restart_s",
         "estop_latency_ms",
+        "coil_writer_woke_late_ms_max_143fps_own_process",
+        "served_coil_stream_held_143fps_grpc",
     ):
         assert key in out
+    assert out["default_frame_to_coil_frames_143fps"] < 2.0  # the default stream, at 143 fps
 
 
 def test_simulate_takes_the_thesis_swirl_and_the_acoustic_shorthand():
