@@ -350,4 +350,9 @@ class Camera(Protocol):
         """The next frame; `InstrumentTimeoutError` if none arrives in time."""
         ...
 
+    def frames_waiting(self) -> int:
+        """Frames captured and not yet grabbed, all newer than the one grabbed last: after a
+        stall, the loop records them but steers only on the newest."""
+        ...
+
     def close(self) -> None: ...

@@ -42,7 +42,7 @@ except ImportError:  # pragma: no cover - exercised only where pypylon is missin
 
 
 class BaslerCamera:
-    buffered_frames = 10  # pylon's MaxNumBuffer default, which this driver leaves as it is
+    buffered_frames = 10  # pylon's MaxNumBuffer default, set explicitly: the heartbeat counts it
 
     def __init__(
         self,
@@ -84,6 +84,7 @@ class BaslerCamera:
             raise InstrumentError(f"cannot open the Basler camera: {error}") from error
         try:
             accepted = self._configure(camera)
+            camera.MaxNumBuffer.SetValue(self.buffered_frames)
             camera.StartGrabbing(pylon.GrabStrategy_OneByOne)
         except genicam.GenericException as error:
             camera.Close()  # or the next open finds it held
@@ -177,6 +178,16 @@ class BaslerCamera:
         else:
             timestamp_s = time.monotonic() - self._opened_at_s
         return Frame(number, timestamp_s, image)
+
+    def frames_waiting(self) -> int:
+        """The grab results ready in pylon's output queue (grabbed OneByOne: every frame is
+        kept for the record, the oldest first)."""
+        if self._camera is None:
+            return 0
+        try:
+            return int(self._camera.NumReadyBuffers.GetValue())
+        except genicam.GenericException as error:
+            raise InstrumentDisconnectedError(f"lost the Basler camera: {error}") from error
 
     def close(self) -> None:
         camera, self._camera = self._camera, None

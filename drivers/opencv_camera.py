@@ -110,6 +110,12 @@ class OpenCVCamera:
             raise InstrumentDisconnectedError(self._ended)
         raise InstrumentTimeoutError(f"no frame from camera {self.source!r} in {timeout_s} s")
 
+    def frames_waiting(self) -> int:
+        """A live source: 1 if a newer frame has arrived since the last grab (the reader keeps
+        only the latest). A video file: 0, its frames are played, not waiting."""
+        with self._arrived:
+            return int(self._latest is not None)
+
     def _read_file(self) -> Frame:
         ok, image = self._capture.read()
         if not ok:
@@ -133,9 +139,9 @@ class OpenCVCamera:
                 return
             stamp_ms = float(capture.get(cv2.CAP_PROP_POS_MSEC) or 0.0)
             self._number += 1
-            frame = Frame(self._number, received_s, _grey(image))
-            if stamp_ms > 0.0:  # the backend's own stamp of the buffer (V4L2's, say)
-                frame = Frame(self._number, stamp_ms / 1000.0, frame.image)
+            # the backend's own stamp of the buffer where it gives one (V4L2's, say)
+            timestamp_s = stamp_ms / 1000.0 if stamp_ms > 0.0 else received_s
+            frame = Frame(self._number, timestamp_s, _grey(image))
             with self._arrived:
                 if self._latest is not None:
                     self.frames_lost += 1

@@ -84,6 +84,7 @@ class SimulatedCamera:
         self._disconnected = False
         self._silhouettes: tuple[int, dict[View, Drawn]] = (-1, {})
         self.frames_lost = 0  # to a reader more than BUFFER_FRAMES behind (paced)
+        self._waiting = 0  # frames held behind the last grabbed
 
     def open(self) -> CameraSettings:
         if self._disconnected:
@@ -141,6 +142,7 @@ class SimulatedCamera:
             if late_s > BUFFER_FRAMES / self.fps:  # no buffer left for it: lost
                 self.frames_lost += 1
                 continue
+            self._waiting = min(BUFFER_FRAMES - 1, int(late_s * self.fps))
             if self._to_drop == 0:
                 break
             self._to_drop -= 1
@@ -148,6 +150,11 @@ class SimulatedCamera:
         rendered = self._render(self._rng)
         self._silhouettes = (self._number, rendered.silhouettes)
         return Frame(self._number, self.twin.time_s, rendered.image)
+
+    def frames_waiting(self) -> int:
+        """The frames whose time had passed when the last was grabbed (a paced reader that
+        is late); none in virtual time."""
+        return self._waiting
 
     def silhouette_centroids_mm(self, frame: int) -> dict[View, tuple[float, float]] | None:
         """Where frame `frame` (the last grabbed) shows the swimmer's silhouette, per view it is

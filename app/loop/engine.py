@@ -82,6 +82,8 @@ class Engine:
         self._deadline_s = math.inf
         self._initialized_at_s = 0.0
         self._within = 0  # consecutive updates within the threshold
+        self.frames_behind = 0  # newer frames waiting at the camera when this one was grabbed
+        self._not_steered = 0  # consecutive frames superseded by a newer one
         self._last_seen_s = 0.0
         self._acquiring = False
         self._field = FieldCommand()
@@ -169,6 +171,12 @@ class Engine:
             self._enter_fault(f"camera: {error}")
             return self._publish_snapshot(None, None, 0.0, None)
         in_hand = time.perf_counter()
+        try:
+            self.frames_behind = self.rig.camera.frames_waiting()
+        except InstrumentError as error:
+            self._apply_commands()
+            self._enter_fault(f"camera: {error}")
+            return self._publish_snapshot(None, None, 0.0, None)
         self.frame, self.time_s = frame.number, frame.timestamp_s
         self._latest = frame
         in_force = self._config  # what this step runs with (commands may change it below)
@@ -210,6 +218,8 @@ class Engine:
             self._reference = FixedTarget(position)
         target = self._reference.at(self.time_s)
         error = (position[0] - target[0], position[1] - target[1], position[2] - target[2])
+        if self._superseded():
+            return error  # the last command holds until the newest frame
         drive = self._config.drive
         if self.mode == Mode.INITIALIZE:
             rate_hz = rotation_rate_hz(
@@ -224,6 +234,16 @@ class Engine:
         if self.mode == Mode.INITIALIZE:
             self._check_reached(error)
         return error
+
+    def _superseded(self) -> bool:
+        """Whether a newer frame waits at the camera (the loop catching up after a stall): this
+        one is tracked and recorded, and steering waits for the newest — unless the loop has
+        been behind for a whole camera buffer, when it steers on what it has."""
+        if self.frames_behind == 0 or self._not_steered >= self.rig.camera.buffered_frames:
+            self._not_steered = 0
+            return False
+        self._not_steered += 1
+        return True
 
     def _check_reached(self, error: Vector) -> None:
         within = max(abs(e) for e in error) <= self._threshold_mm
@@ -470,6 +490,7 @@ class Engine:
             fault=self.fault,
             loop_latency_s=latency_s,
             coil_latency_s=self.rig.coils.update_latency_s,
+            frames_behind=self.frames_behind,
             truth_com_mm=truth_position,
             truth_axis=truth_axis,
             truth_silhouette_xy_mm=seen_truth.get("xy"),

@@ -45,6 +45,8 @@ class Snapshot:
     fault: str | None
     loop_latency_s: float  # frame in hand → coil command written
     coil_latency_s: float  # coil command written → at the outputs, at most (the coil output's)
+    # newer frames waiting at the camera when this one was grabbed: > 0, not steered on
+    frames_behind: int = 0
     # simulation's truths: the twin's centre of mass, and the swimmer's axis (tail → head)
     truth_com_mm: Vector | None = None
     truth_axis: Vector | None = None

@@ -77,6 +77,7 @@ TELEMETRY_COLUMNS = [
     "transducer_on",
     "loop_latency_ms",
     "coil_latency_ms",  # command written → at the coils, at most: frame → coil is their sum
+    "frames_behind",  # newer frames already at the camera: > 0, this one was not steered on
     "truth_com_x_mm",  # simulation: the twin's centre of mass
     "truth_com_y_mm",
     "truth_com_z_mm",
@@ -174,6 +175,7 @@ def telemetry_row(s: Snapshot, video_frame: int | None) -> list[str]:
         int(s.transducer is not None),
         s.loop_latency_s * 1e3,
         s.coil_latency_s * 1e3,
+        s.frames_behind,
         *truth,
         *seen_xy,
         *seen_xz,

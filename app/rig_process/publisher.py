@@ -79,6 +79,7 @@ def telemetry_message(s: Snapshot) -> dict[str, Any]:
         "fault": s.fault,
         "loop_latency_ms": s.loop_latency_s * 1e3,
         "coil_latency_ms": s.coil_latency_s * 1e3,
+        "frames_behind": s.frames_behind,
         "truth_com_mm": s.truth_com_mm,
         "truth_silhouette_mm": {"xy": s.truth_silhouette_xy_mm, "xz": s.truth_silhouette_xz_mm},
     }

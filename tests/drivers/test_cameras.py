@@ -1,6 +1,7 @@
 """The OpenCV camera on real video files, the Basler camera on pylon's own emulator."""
 
 import contextlib
+import functools
 import os
 import threading
 import time
@@ -194,3 +195,35 @@ def test_frames_a_late_loop_did_not_take_show_as_gaps_and_are_counted():
     assert later.number - first.number > 10
     assert camera.frames_lost == later.number - first.number - 1
     assert later.timestamp_s - first.timestamp_s == pytest.approx(0.1, abs=0.05)
+
+
+def test_after_a_stall_the_basler_says_how_many_frames_wait_behind_the_one_grabbed():
+    """Grabbed one by one, every frame is kept, the oldest first: after a stall the loop must
+    know that newer ones wait, or it steers on frames up to ten periods old."""
+    camera = BaslerCamera(width_px=320, height_px=240, fps=100.0)
+    camera.open()
+    try:
+        first = camera.grab(timeout_s=2.0)
+        assert camera.frames_waiting() <= 1
+        time.sleep(0.3)  # 30 frame periods: the ten buffers fill
+        oldest = camera.grab(timeout_s=2.0)
+        waiting = camera.frames_waiting()
+        rest = [camera.grab(timeout_s=2.0) for _ in range(waiting)]
+    finally:
+        camera.close()
+    assert waiting == BaslerCamera.buffered_frames - 1
+    assert oldest.number == first.number + 1  # the oldest kept, not the newest
+    assert [f.number for f in rest] == list(range(oldest.number + 1, oldest.number + 1 + waiting))
+
+
+def test_a_live_opencv_source_says_whether_a_newer_frame_has_arrived():
+    camera = OpenCVCamera(0, capture_factory=functools.partial(LiveSource, fps=10.0))
+    camera.open()
+    try:
+        camera.grab(timeout_s=1.0)
+        time.sleep(0.35)  # 3 frames at 10 fps: the reader keeps the latest
+        assert camera.frames_waiting() == 1
+        camera.grab(timeout_s=1.0)
+        assert camera.frames_waiting() == 0
+    finally:
+        camera.close()

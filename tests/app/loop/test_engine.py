@@ -1,5 +1,6 @@
 """The engine driven through its real inputs (commands) on the simulated rig, in virtual time."""
 
+import itertools
 import threading
 
 import pytest
@@ -295,3 +296,53 @@ def test_in_fault_a_generator_switched_on_goes_off_again_and_the_first_cause_sta
     assert snapshots[-1].mode == Mode.FAULT
     assert not generator.output.output_on
     assert engine.fault == "emergency stop by test"
+
+
+class Stall:
+    """A pace for the simulated camera: on time, but at `at_frame` the reader is `frames`
+    frames late (a stall), and catches up a frame at each grab; `always` late by that much."""
+
+    def __init__(self, fps: float, at_frame: int, frames: float, always: bool = False) -> None:
+        self.period_s, self.at_frame, self.frames, self.always = 1.0 / fps, at_frame, frames, always
+        self.grabs = 0
+
+    def __call__(self, due_s: float) -> float:
+        self.grabs += 1
+        behind = self.frames - (0 if self.always else max(0, self.grabs - self.at_frame))
+        return max(0.0, behind) * self.period_s if self.grabs >= self.at_frame else 0.0
+
+
+def steered_frames(pace: Stall, frames: int) -> list[tuple[int, bool]]:
+    """(frames behind, whether a coil command was written) for each frame in START."""
+    with assemble(RigConfig(), pace=pace) as rig:
+        engine = Engine(rig)
+        engine.submit(Start())
+        engine.step()
+        written = []
+        apply = rig.coils.apply
+        rig.coils.apply = lambda waveform: (written.append(engine.frame), apply(waveform))
+        seen = []
+        for _ in range(frames):
+            snapshot = engine.step()
+            assert snapshot.error_mm is not None  # tracked, whether steered or not
+            seen.append((snapshot.frames_behind, snapshot.frame in written))
+    return seen
+
+
+def test_after_a_stall_the_loop_records_the_frames_waiting_and_steers_on_the_newest():
+    """Four frames waiting after a stall (the camera keeps every frame, oldest first): each is
+    tracked and recorded, and the coils keep their command until the newest (grabbed one by
+    one, they were steered on frames up to 4 frames old)."""
+    seen = steered_frames(Stall(RigConfig().camera.fps, at_frame=6, frames=4.5), frames=14)
+    assert [behind for behind, _ in seen[4:9]] == [4, 3, 2, 1, 0]
+    assert [written for _, written in seen[4:9]] == [False, False, False, False, True]
+    assert all(written for behind, written in seen if behind == 0)
+
+
+def test_a_loop_behind_for_a_whole_camera_buffer_steers_on_what_it_has():
+    seen = steered_frames(Stall(RigConfig().camera.fps, at_frame=1, frames=2.5, always=True), 40)
+    assert all(behind == 2 for behind, _ in seen)
+    steered = [i for i, (_, written) in enumerate(seen) if written]
+    buffered = 10  # the simulated camera's buffers, as pylon's
+    assert len(steered) >= 3
+    assert max(b - a for a, b in itertools.pairwise(steered)) == buffered + 1
