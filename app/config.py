@@ -288,7 +288,13 @@ class VisionConfig(Model):
     ref_area_px: Annotated[float, Field(gt=0, le=1e7)] = (
         3900.0  # the simulated printed swimmer; the lab's was 7200
     )
+    # the views' x further apart than this: no position (flagged), the loop holds; for longer
+    # than `disagreement_alarm_s`: an event naming the view that moved
     max_x_disagreement_mm: Annotated[float, Field(gt=0, le=100)] = 0.5
+    disagreement_alarm_s: Annotated[float, Field(gt=0, le=3600)] = 1.0
+    # pieces whose boxes come this close are one swimmer (a filament the edges break, a head
+    # apart from its tail); 0: only pieces that touch
+    merge_gap_px: Annotated[float, Field(ge=0, le=100)] = 6.0
 
     @model_validator(mode="after")
     def _ranges(self) -> VisionConfig:

@@ -9,7 +9,8 @@ than BUFFER_FRAMES frames behind loses the frames it could not hold: their time 
 their numbers are skipped (`frames_lost` counts them).
 
 Faults, for reliability tests: `drop_frames(n)` loses the next n frames (their numbers and
-time pass), `freeze()` makes grabs time out, `disconnect()` makes them fail, `restore()`.
+time pass), `freeze()` makes grabs time out, `disconnect()` makes them fail, `knock_mirror(px)`
+moves the x–z view's picture along the channel, `restore()`.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+from numpy.typing import NDArray
 
 from drivers.base import (
     CameraSettings,
@@ -24,6 +26,7 @@ from drivers.base import (
     InstrumentDisconnectedError,
     InstrumentError,
     InstrumentTimeoutError,
+    Region,
     check_frame_rate,
 )
 from drivers.sensors import Sensor
@@ -85,6 +88,7 @@ class SimulatedCamera:
         self._silhouettes: tuple[int, dict[View, Drawn]] = (-1, {})
         self.frames_lost = 0  # to a reader more than BUFFER_FRAMES behind (paced)
         self._waiting = 0  # frames held behind the last grabbed
+        self._mirror_shift_px = 0  # a knocked mirror's shift of the x–z view (a fault)
 
     def open(self) -> CameraSettings:
         if self._disconnected:
@@ -149,7 +153,10 @@ class SimulatedCamera:
         self._make_noise()
         rendered = self._render(self._rng)
         self._silhouettes = (self._number, rendered.silhouettes)
-        return Frame(self._number, self.twin.time_s, rendered.image)
+        image = rendered.image
+        if self._mirror_shift_px:
+            image = _shifted(image, self.layout.xz, self._mirror_shift_px)
+        return Frame(self._number, self.twin.time_s, image)
 
     def frames_waiting(self) -> int:
         """The frames whose time had passed when the last was grabbed (a paced reader that
@@ -189,6 +196,23 @@ class SimulatedCamera:
     def disconnect(self) -> None:
         self._disconnected = True
 
+    def knock_mirror(self, shift_px: int) -> None:
+        """The 45° mirror knocked: the x–z view's picture moves `shift_px` columns along the
+        channel (the swimmer stays where it is, and the x–y view with it)."""
+        self._mirror_shift_px = shift_px
+
     def restore(self) -> None:
         self._frozen = False
         self._disconnected = False
+        self._mirror_shift_px = 0
+
+
+def _shifted(image: NDArray[np.uint8], region: Region, shift_px: int) -> NDArray[np.uint8]:
+    """The image with `region`'s content moved `shift_px` columns (the edge column repeated
+    into what it leaves)."""
+    moved = image.copy()
+    rows = slice(region.y, region.y + region.height)
+    left, right = region.x, region.x + region.width
+    columns = np.clip(np.arange(left, right) - shift_px, left, right - 1)
+    moved[rows, left:right] = image[rows][:, columns]
+    return moved

@@ -29,6 +29,9 @@ def exact_centroid(outline, view: str, x_origin_mm: float = 0.0) -> np.ndarray:
         outline.filament_radius_m / s, 64
     )
     ends = outline.head_ends_m
+    if ends is None:  # a swimmer without a head: the tail alone
+        c = tail.centroid
+        return np.array([c.x, c.y])
     axis = (ends[1] - ends[0]) / np.linalg.norm(ends[1] - ends[0])
     u = np.cross(axis, [0.0, 0.0, 1.0] if abs(axis[2]) < 0.9 else [1.0, 0.0, 0.0])
     u /= np.linalg.norm(u)

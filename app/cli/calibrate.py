@@ -2,6 +2,12 @@
 its two regions, measured from the channel's walls (the channel's inner diameter is known:
 [channel] diameter_mm, or --diameter-mm).
 
+`helixlab calibrate swimmer IMAGE_OR_VIDEO [--out FRAGMENT.toml] [--at COLUMN,ROW]`: the
+vision's filters (axis lengths, area) learned from the swimmer in both views, over up to 15
+frames spread over a video; `--at` picks the swimmer at a pixel of the first frame where
+something else is darker. The `[vision]` fragment (printed, or written to --out) says what
+was measured in its comments.
+
 A video is reduced to the per-pixel median of up to 31 frames spread over it (a moving
 swimmer leaves it; the walls stay). The regions keep their configured size and are centred
 on their walls. The fragment is a `[camera]` section to paste into the rig's TOML, with the
@@ -24,15 +30,18 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from app.calibration import swimmer as learn_module
 from app.calibration.mirror import MirrorCheck
 from app.calibration.scale import ViewScale, measure
 from app.cli.output import print_json
 from app.cli.ranges import quantity, writable_file
 from app.cli.video import check_fits, sampled_frames
 from app.config import load_config
+from app.rig import vision_settings
 from drivers.base import Region
 
 SAMPLED_FRAMES = 31
+SWIMMER_FRAMES = 15  # frames of a video the swimmer is learned from
 
 
 def register(commands: Any) -> None:
@@ -69,6 +78,19 @@ def register(commands: Any) -> None:
         help="a run's directory, its telemetry.csv, or a CSV from `helixlab track`",
     )
     mirror.set_defaults(handler=run_mirror)
+    swimmer = what.add_parser(
+        "swimmer",
+        help="the vision's filters (axes, area), learned from the swimmer in both views",
+        description=learn_module.__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    swimmer.add_argument("source", type=Path, help="an image or a video OpenCV can read")
+    swimmer.add_argument("--config", type=Path, help="the rig's TOML (regions, scale, vision)")
+    swimmer.add_argument("--out", type=writable_file, help="the TOML fragment (default: print)")
+    swimmer.add_argument(
+        "--at", type=pixel, metavar="COLUMN,ROW", help="the swimmer is at this pixel (frame 1)"
+    )
+    swimmer.set_defaults(handler=run_swimmer)
 
 
 def run_scale(args: argparse.Namespace) -> int:
@@ -115,6 +137,51 @@ def run_mirror(args: argparse.Namespace) -> int:
     if report["warning"]:
         print(f"warning: {report['warning']}", file=sys.stderr)
     return 0
+
+
+def run_swimmer(args: argparse.Namespace) -> int:
+    config = load_config(args.config)
+    settings = vision_settings(config)
+    if not args.source.is_file():
+        raise ValueError(f"cannot read {args.source}: no such file")
+    image = cv2.imread(str(args.source), cv2.IMREAD_GRAYSCALE)
+    frames: list[NDArray[np.uint8]] = (
+        [np.asarray(image, np.uint8)]
+        if image is not None
+        else sampled_frames(args.source, SWIMMER_FRAMES)
+    )
+    check_fits(frames[0].shape, settings.xy, settings.xz)
+    learned = learn_module.learn(frames, settings, args.at)
+    fragment = learned.fragment(args.source.name)
+    if args.out is None:
+        sys.stdout.write(fragment)
+        return 0
+    args.out.write_text(fragment)
+    v = learned.vision
+    print_json(
+        {
+            "source": str(args.source),
+            "out": str(args.out),
+            "frames_used": len(learned.frames),
+            "frames_read": len(frames),
+            "minor_axis_px": list(v.minor_axis_px),
+            "major_axis_px": list(v.major_axis_px),
+            "ref_area_px": v.ref_area_px,
+            "seen": [dataclasses.asdict(s) for s in learned.seen],
+        }
+    )
+    return 0
+
+
+def pixel(text: str) -> tuple[float, float]:
+    """ "COLUMN,ROW": a pixel of the whole image."""
+    try:
+        column, row = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not COLUMN,ROW (two numbers)") from None
+    if not (math.isfinite(column) and math.isfinite(row) and column >= 0 and row >= 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: a pixel has finite, non-negative indices")
+    return column, row
 
 
 def read_still(source: Path) -> NDArray[np.float64]:

@@ -50,6 +50,7 @@ from app.loop.field import FieldCommand, FieldSynthesis, rotation_frequency_hz
 from app.loop.modes import Mode, TransitionRefusedError, next_mode
 from app.loop.telemetry import Event, Message, Snapshot, Vector
 from app.loop.tracking import Tracker
+from app.loop.view_check import ViewCheck
 from app.loop.vision import Estimate, VisionSettings, estimate
 from app.loop.workspace import check_target
 from app.rig import Rig, field_synthesis, vision_settings
@@ -59,6 +60,11 @@ log = logging.getLogger(__name__)
 MM = 1e-3
 STEERING_MODES = (Mode.INITIALIZE, Mode.START, Mode.ACOUSTIC)
 GRAB_TIMEOUT_S = 0.2  # a camera that stops is a fault well within the supervisor's patience
+_VISION_FLAGS = {  # why the vision gave no position, in a fault's words
+    "views_disagree": "the two views disagree on x",
+    "ambiguous_xy": "two candidates in the x–y view",
+    "ambiguous_xz": "two candidates in the x–z view",
+}
 
 
 class Engine:
@@ -69,6 +75,7 @@ class Engine:
         self._synthesis: FieldSynthesis = field_synthesis(config)
         self._vision = vision_settings(config)
         self._tracker = Tracker(self._vision)
+        self._view_check = ViewCheck(config.vision.disagreement_alarm_s)
         self._period_s = 1.0 / config.camera.fps
         self._commands: queue.SimpleQueue[tuple[Command, Future[Any]]] = queue.SimpleQueue()
         self._subscribers: list[Callable[[Message], None]] = []
@@ -182,6 +189,9 @@ class Engine:
         in_force = self._config  # what this step runs with (commands may change it below)
         try:
             seen = self._tracker.estimate(frame)
+            alarm = self._view_check.update(seen)
+            if alarm is not None:
+                self._event(alarm[0], **alarm[1])
         except Exception as error:  # commands still apply: STOP, ESTOP, RESET always work
             self._step_failed(error)
             self._apply_commands()
@@ -210,7 +220,8 @@ class Engine:
             grace_s = engine.acquire_s if self._acquiring else engine.lost_tracking_grace_s
             if self.time_s - self._last_seen_s > grace_s:
                 what = "found no swimmer in" if self._acquiring else "lost tracking for"
-                self._enter_fault(f"{what} {self.time_s - self._last_seen_s:.3g} s")
+                why = f" ({_VISION_FLAGS[seen.flag]})" if seen.flag in _VISION_FLAGS else ""
+                self._enter_fault(f"{what} {self.time_s - self._last_seen_s:.3g} s{why}")
             return None  # the last command holds
         self._last_seen_s = self.time_s
         self._acquiring = False
@@ -374,6 +385,7 @@ class Engine:
         self._synthesis = field_synthesis(config)
         self._vision = vision_settings(config)
         self._tracker = Tracker(self._vision)
+        self._view_check = ViewCheck(config.vision.disagreement_alarm_s)
         self._config = config
         if steering_changed:
             self._steering = self._new_steering()

@@ -7,10 +7,18 @@ shadow allow, at half the time); dilate with a vertical and a horizontal 3-px li
 the channel walls that span it); keep components whose ellipse axes (regionprops' definition)
 lie in the configured ranges; take the one whose area is closest to the reference area.
 
-Two departures. A swimmer touching a wall line makes one contour with it, which the border
+Three departures. A swimmer touching a wall line makes one contour with it, which the border
 clearing took away: a contour that spans the region has the rows it fills from side to side
 (the wall) cut away, and what remains is a candidate like any other (its centroid then misses
 the few rows it had on the wall: 10 µm at most in the tests).
+
+Pieces whose boxes come within `merge_gap_px` are one candidate: a thin filament that the
+edges break, or a head narrower than the helix, which sits on its axis away from the tail's
+end and in one view shows apart from it (taken alone, the tail moved that view's x by 0.2 mm).
+Filters learned from the swimmer (`app.calibration.swimmer`) then find any member of the
+family a lab prints (`tests/app/loop/test_vision_family.py`). A second candidate that fits
+the filters as well (its area as near the reference, within AMBIGUOUS_AREA) makes the view
+ambiguous: no position, and the estimate's flag says so, rather than a guess.
 
 The other, measured: the binary component's centroid sits about 6 px (0.2 mm) tailward of
 the silhouette's, because dilation adds area in proportion to perimeter and the thin tail has
@@ -25,14 +33,16 @@ the light it learned from the whole video instead (`app.loop.background`).
 
 Coordinates (shared with `simulators.renderer`): column c is x = x_origin + c·s; row r of a
 region of height H is lateral = (r − (H − 1)/2)·s·sign, s in mm per pixel. A view that finds
-nothing, or two views that disagree on x, give "not found" — never a wrong position.
+nothing, an ambiguous view, or two views that disagree on x, give "not found" (flagged where a
+view saw something) — never a wrong position.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -48,6 +58,10 @@ from drivers.base import Frame, Region
 LINES_3PX = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
 FloatImage = NDArray[np.float32]
 WALL_SPAN = 0.9  # a component filling rows across this much of the region's width: a wall
+MIN_PIECE_PX = 30  # a filled piece smaller than this is noise, not part of a swimmer
+SLIVER_ROWS = 3  # what a wall's cut leaves this thin is the wall's ragged edge
+MAX_PIECES = 64  # pieces grouped at most (a frame full of noise is not searched for ever)
+AMBIGUOUS_AREA = 0.2  # two components within this fraction of the reference area: ambiguous
 BACKGROUND_ROWS = 8  # rows above and below the swimmer's box whose median is the light there
 BACKGROUND_COLUMNS = 9  # columns that median is averaged over, against the noise
 
@@ -91,6 +105,8 @@ class Blob:
     major_axis_px: float
     minor_axis_px: float
     box: tuple[int, int, int, int]  # x, y, width, height of its component in the region
+    darkness_px: float = 0.0  # the light it takes, in pixels' worth (a dark pixel counts 1)
+    rivals: int = 0  # other components as good a match: the view cannot tell which it is
 
 
 @dataclass(frozen=True)
@@ -107,6 +123,11 @@ class Estimate:
     x_disagreement_mm: float | None  # x seen directly minus x seen in the mirror
     area_xy_px: float | None
     area_xz_px: float | None
+    # why a position was withheld though a view saw something: "ambiguous_xy" / "ambiguous_xz"
+    # (two candidates as good), "views_disagree" (their x differ beyond the configured limit)
+    flag: str | None = None
+    x_xy_mm: float | None = None  # x as each view sees it
+    x_xz_mm: float | None = None
 
     @property
     def found(self) -> bool:
@@ -129,12 +150,18 @@ def _axes_px(moments: dict[str, float]) -> tuple[float, float]:
     return 2.0 * math.sqrt(2.0 * (a + c + root)), 2.0 * math.sqrt(2.0 * max(a + c - root, 0.0))
 
 
-def find_swimmer(
-    region: NDArray[np.uint8], settings: VisionConfig, light: FloatImage | None = None
-) -> Blob | None:
-    """The component in one region's grey image that best matches the swimmer, or None.
-    `light`: the region's grey without the swimmer, per pixel (NaN where it is not known), for
-    the darkness weight; where it does not cover the swimmer's box, the light beside it is."""
+@dataclass(frozen=True)
+class Component:
+    """A candidate measured: what the filters look at."""
+
+    candidate: Candidate
+    area_px: float
+    major_axis_px: float
+    minor_axis_px: float
+
+
+def components(region: NDArray[np.uint8], settings: VisionConfig) -> list[Component]:
+    """Every candidate in one region's grey image, grouped and measured, before the filters."""
     smooth = region
     if settings.smoothing_px > 0:
         size = 2 * math.ceil(2.0 * settings.smoothing_px) + 1  # the Gaussian to ±2σ
@@ -142,24 +169,52 @@ def find_swimmer(
     edges = cv2.Canny(smooth, settings.canny_low, settings.canny_high, L2gradient=True)
     edges = cv2.dilate(edges, LINES_3PX)
     contours, _ = cv2.findContours(edges, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    # the best match so far: area mismatch, the candidate, area, major, minor axis
-    best: tuple[float, Candidate, float, float, float] | None = None
-    smallest_px = math.pi / 4 * settings.minor_axis_px[0] * settings.major_axis_px[0]
-    for candidate in _candidates(contours, region.shape, smallest_px):
+    found = []
+    for candidate in _grouped(_candidates(contours, region.shape), settings.merge_gap_px):
         moments = cv2.moments(candidate.mask, binaryImage=True)
         major, minor = _axes_px(moments)
-        low, high = settings.minor_axis_px
-        if not low <= minor <= high:
-            continue
-        low, high = settings.major_axis_px
-        if not low <= major <= high:
-            continue
-        mismatch = abs(moments["m00"] - settings.ref_area_px)
-        if best is None or mismatch < best[0]:
-            best = (mismatch, candidate, moments["m00"], major, minor)
-    if best is None:
+        found.append(Component(candidate, moments["m00"], major, minor))
+    return found
+
+
+def fits(component: Component, settings: VisionConfig) -> bool:
+    low, high = settings.minor_axis_px
+    if not low <= component.minor_axis_px <= high:
+        return False
+    low, high = settings.major_axis_px
+    return bool(low <= component.major_axis_px <= high)
+
+
+def find_swimmer(
+    region: NDArray[np.uint8], settings: VisionConfig, light: FloatImage | None = None
+) -> Blob | None:
+    """The component in one region's grey image that best matches the swimmer, or None.
+    `light`: the region's grey without the swimmer, per pixel (NaN where it is not known), for
+    the darkness weight; where it does not cover the swimmer's box, the light beside it is.
+    Another component that fits the filters with an area as near the reference (within
+    AMBIGUOUS_AREA of it, as the chosen one is) is a rival: the blob says how many."""
+    ref = settings.ref_area_px
+    fitting = sorted(
+        (c for c in components(region, settings) if fits(c, settings)),
+        key=lambda c: abs(c.area_px - ref),
+    )
+    if not fitting:
         return None
-    _, chosen, area, major, minor = best
+    chosen = fitting[0]
+    near = AMBIGUOUS_AREA * ref
+    rivals = 0
+    if abs(chosen.area_px - ref) <= near:
+        rivals = sum(1 for c in fitting[1:] if abs(c.area_px - ref) <= near)
+    blob = darkness_centroid(region, chosen, light)
+    return None if blob is None else dataclasses.replace(blob, rivals=rivals)
+
+
+def darkness_centroid(
+    region: NDArray[np.uint8], component: Component, light: FloatImage | None = None
+) -> Blob | None:
+    """The component's blob, at the darkness-weighted centroid of its pixels; None if it is
+    no darker than the light around it (not the swimmer)."""
+    chosen = component.candidate
     x, y, w, h = chosen.box
     known = None if light is None else light[y : y + h, x : x + w]
     if known is not None and np.isfinite(known).all():
@@ -175,10 +230,11 @@ def find_swimmer(
     return Blob(
         x + weighted["m10"] / weighted["m00"],
         y + weighted["m01"] / weighted["m00"],
-        area,
-        major,
-        minor,
+        component.area_px,
+        component.major_axis_px,
+        component.minor_axis_px,
         chosen.box,
+        darkness_px=float(weighted["m00"]),
     )
 
 
@@ -191,13 +247,11 @@ class Candidate:
     wall: Literal["above", "below"] | None = None  # a wall it touched, cut away there
 
 
-def _candidates(
-    contours: Sequence[Any], shape: tuple[int, int], smallest_px: float
-) -> Iterator[Candidate]:
+def _candidates(contours: Sequence[Any], shape: tuple[int, int]) -> Iterator[Candidate]:
     """Each contour filled, those touching the region's border cleared (the lab's pipeline).
     A contour that spans the region is a wall line, or a wall and a swimmer touching it: the
     rows it fills from side to side (the wall) are cut away, and what is left of at least
-    `smallest_px` (the smallest ellipse the axis ranges allow) is looked at."""
+    MIN_PIECE_PX and more than SLIVER_ROWS tall (not the wall's ragged edge) is looked at."""
     height, width = shape
 
     def inside(x: int, y: int, w: int, h: int) -> bool:
@@ -217,13 +271,63 @@ def _candidates(
             continue
         mask[walls] = 0
         _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        large = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] >= smallest_px)
+        large = np.flatnonzero(
+            (stats[:, cv2.CC_STAT_AREA] >= MIN_PIECE_PX)
+            & (stats[:, cv2.CC_STAT_HEIGHT] > SLIVER_ROWS)
+        )
         for k in large[large > 0]:  # label 0: the rest
             px, py, pw, ph = (int(v) for v in stats[k, :4])
             if inside(x + px, y + py, pw, ph):
                 part = (labels[py : py + ph, px : px + pw] == k).astype(np.uint8)
                 side: Literal["above", "below"] = "below" if walls.min() >= py + ph else "above"
                 yield Candidate((x + px, y + py, pw, ph), part, side)
+
+
+def _grouped(pieces: Iterable[Candidate], gap_px: float) -> Iterator[Candidate]:
+    """The pieces whose boxes come within `gap_px` of each other, as one candidate each: a thin
+    filament that the edges break, or a head apart from its tail in this view (a head narrower
+    than the helix sits on its axis, away from the tail's end), is still one swimmer. Pieces
+    smaller than MIN_PIECE_PX (the sensor's noise, found by the edges) are left alone."""
+    kept: list[Candidate] = []
+    for piece in pieces:
+        if len(kept) < MAX_PIECES and int(piece.mask.sum()) >= MIN_PIECE_PX:
+            kept.append(piece)
+    if len(kept) < 2:
+        yield from kept
+        return
+    group = list(range(len(kept)))  # union-find: each piece's group
+
+    def root(i: int) -> int:
+        while group[i] != i:
+            group[i] = group[group[i]]
+            i = group[i]
+        return i
+
+    for i, j in itertools.combinations(range(len(kept)), 2):
+        (xi, yi, wi, hi), (xj, yj, wj, hj) = kept[i].box, kept[j].box
+        apart_x = max(xi, xj) - min(xi + wi, xj + wj)  # > 0: the gap between them
+        apart_y = max(yi, yj) - min(yi + hi, yj + hj)
+        if max(apart_x, apart_y) <= gap_px:
+            group[root(i)] = root(j)
+    members: dict[int, list[Candidate]] = {}
+    for i, piece in enumerate(kept):
+        members.setdefault(root(i), []).append(piece)
+    for together in members.values():
+        yield together[0] if len(together) == 1 else _joined(together)
+
+
+def _joined(pieces: list[Candidate]) -> Candidate:
+    """Pieces as one candidate: their masks in the box that holds them all."""
+    left = min(p.box[0] for p in pieces)
+    top = min(p.box[1] for p in pieces)
+    right = max(p.box[0] + p.box[2] for p in pieces)
+    bottom = max(p.box[1] + p.box[3] for p in pieces)
+    mask = np.zeros((bottom - top, right - left), np.uint8)
+    for p in pieces:
+        x, y, w, h = p.box
+        mask[y - top : y - top + h, x - left : x - left + w] |= p.mask
+    wall = next((p.wall for p in pieces if p.wall is not None), None)
+    return Candidate((left, top, right - left, bottom - top), mask, wall)
 
 
 def local_background(
@@ -272,17 +376,24 @@ def estimate(
 
 
 def combine(frame: Frame, settings: VisionSettings, xy: Blob | None, xz: Blob | None) -> Estimate:
-    """The position the two views' blobs give, if both are there and agree on x."""
+    """The position the two views' blobs give, if both are there, unambiguous, and agree on x;
+    else none, and the estimate's flag says why where a view saw something."""
     s = settings.mm_per_px
-    x_mm = y_mm = z_mm = disagreement = None
-    if xy is not None and xz is not None:
-        x_direct = settings.x_origin_mm + xy.column_px * s
-        x_mirror = settings.x_origin_mm + xz.column_px * s
+    x_mm = y_mm = z_mm = disagreement = flag = None
+    x_direct = None if xy is None else settings.x_origin_mm + xy.column_px * s
+    x_mirror = None if xz is None else settings.x_origin_mm + xz.column_px * s
+    if x_direct is not None and x_mirror is not None and xy is not None and xz is not None:
         disagreement = x_direct - x_mirror
-        if abs(disagreement) <= settings.pipeline.max_x_disagreement_mm:
+        if abs(disagreement) > settings.pipeline.max_x_disagreement_mm:
+            flag = "views_disagree"
+        else:
             x_mm = 0.5 * (x_direct + x_mirror)
             y_mm = (xy.row_px - 0.5 * (settings.xy.height - 1)) * s * settings.y_sign
             z_mm = (xz.row_px - 0.5 * (settings.xz.height - 1)) * s * settings.z_sign
+    for view, blob in (("xy", xy), ("xz", xz)):
+        if blob is not None and blob.rivals:
+            x_mm = y_mm = z_mm = None
+            flag = f"ambiguous_{view}"
     return Estimate(
         frame=frame.number,
         time_s=frame.timestamp_s,
@@ -294,4 +405,7 @@ def combine(frame: Frame, settings: VisionSettings, xy: Blob | None, xz: Blob | 
         x_disagreement_mm=disagreement,
         area_xy_px=None if xy is None else xy.area_px,
         area_xz_px=None if xz is None else xz.area_px,
+        flag=flag,
+        x_xy_mm=x_direct,
+        x_xz_mm=x_mirror,
     )

@@ -86,6 +86,7 @@ TELEMETRY_COLUMNS = [
     "truth_silhouette_xz_x_mm",  # and in the x–z view
     "truth_silhouette_xz_z_mm",
     "x_disagreement_mm",  # x seen directly minus x seen in the mirror
+    "vision_flag",  # why no position though a view saw something: views_disagree, ambiguous_xy…
     "video_frame",  # its index in the run's video (segments in order); empty: not in it
 ]
 FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT)
@@ -180,6 +181,7 @@ def telemetry_row(s: Snapshot, video_frame: int | None) -> list[str]:
         *seen_xy,
         *seen_xz,
         None if e is None else e.x_disagreement_mm,
+        None if e is None else e.flag,
         video_frame,
     ]
     return [_cell(v) for v in values]

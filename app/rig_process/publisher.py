@@ -43,6 +43,7 @@ def estimate_json(snapshot: Snapshot) -> dict[str, Any] | None:
         "found_xy": e.found_xy,
         "found_xz": e.found_xz,
         "x_disagreement_mm": e.x_disagreement_mm,
+        "flag": e.flag,
     }
 
 

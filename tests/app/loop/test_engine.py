@@ -346,3 +346,26 @@ def test_a_loop_behind_for_a_whole_camera_buffer_steers_on_what_it_has():
     buffered = 10  # the simulated camera's buffers, as pylon's
     assert len(steered) >= 3
     assert max(b - a for a, b in itertools.pairwise(steered)) == buffered + 1
+
+
+def test_a_knocked_mirror_is_flagged_held_and_named_in_an_event(engine):
+    """The x–z view's picture moves 20 px (0.63 mm) along the channel: each frame is flagged
+    and gives no position, the loop holds (then faults, saying why), and once it has lasted
+    the configured second an event names the view that moved and by how much."""
+    events = record(engine)
+    engine.submit(Start())
+    for _ in range(10):
+        engine.step()
+    assert engine.last.estimate.found
+    engine.rig.simulated_camera.knock_mirror(20)
+    snapshots = [engine.step() for _ in range(45)]  # 1.5 s at 30 fps
+    assert all(s.estimate.flag == "views_disagree" for s in snapshots)
+    assert all(s.estimate.position_mm is None for s in snapshots)
+    assert "the two views disagree on x" in snapshots[-1].fault
+    (alarm,) = [e for e in events if e.kind == "views_disagree"]
+    assert alarm.detail["view_moved"] == "xz"
+    assert alarm.detail["moved_mm"] == pytest.approx(20 * 0.0317, abs=0.02)
+    assert 1.0 <= alarm.detail["for_s"] < 1.1
+    engine.rig.simulated_camera.restore()
+    engine.step()
+    assert [e.kind for e in events].count("views_agree") == 1
