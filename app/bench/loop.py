@@ -3,6 +3,10 @@
 - vision: both regions of the simulated camera's frame (575 × 284 and 575 × 264 px), OpenCV on
   one thread, against the same pipeline written with scikit-image (a bench-only dependency),
   which must find the same centroid.
+- vision on the family of swimmers (`simulators.twin.family`), the thinnest and the largest,
+  sinking through a 5 mm channel at 143 fps under a microscope's uneven light, the filters
+  learned from their first frames: per frame as the loop runs it (`Tracker`: each view
+  searched near where it was), and a whole-region search (at acquisition, or once lost).
 - loop latency: frame in hand → coil command written, the simulated rig paced by the wall
   clock at 30 fps, hovering (START).
 - loop rate: the same loop in virtual time, as fast as one core allows (the median of 3 runs).
@@ -10,6 +14,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import statistics
 import time
 from typing import Any
@@ -24,6 +29,7 @@ from app.loop.commands import Start
 from app.loop.engine import Engine
 from app.loop.vision import BACKGROUND_COLUMNS, BACKGROUND_ROWS, find_swimmer
 from app.rig import assemble, vision_settings
+from drivers.base import Frame
 
 
 def _skimage_find(region: NDArray[np.uint8], settings: VisionConfig) -> tuple[float, float] | None:
@@ -112,6 +118,50 @@ def vision_speed(repeats: int) -> dict[str, float]:
         "vision_speedup_vs_skimage": theirs_s / ours_s,
         "vision_centroid_gap_vs_skimage_px": disagreement_px,
     }
+
+
+def vision_family_speed(frames: int) -> dict[str, float]:
+    from app.calibration.swimmer import learn
+    from app.loop.tracking import Tracker
+    from app.loop.vision import estimate
+    from simulators.camera import SimulatedCamera
+    from simulators.renderer import RenderStyle
+    from simulators.twin.channel import Channel
+    from simulators.twin.family import LARGEST, THINNEST
+    from simulators.twin.materials import fluid
+    from simulators.twin.twin import Twin, TwinConfig
+
+    light = RenderStyle(noise_sigma=5.0, blur_sigma_px=1.0, vignetting=0.18, gradient=0.10)
+    settings = vision_settings(RigConfig())
+    results = {}
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)  # one core
+    try:
+        for name, member in (("thinnest", THINNEST), ("largest", LARGEST)):
+            config = TwinConfig(member.swimmer, fluid("glycerol"), channel=Channel(2.5e-3))
+            twin = Twin(config, position_m=np.array([12e-3, 0.0, 0.0]))
+            camera = SimulatedCamera(twin, style=light, fps=143.0, exposure_us=100.0)
+            camera.open()
+            images = [camera.grab().image for _ in range(frames)]
+            learned = dataclasses.replace(settings, pipeline=learn(images[:5], settings).vision)
+            tracker = Tracker(learned)
+            tracked_s, searched_s = [], []
+            for k, image in enumerate(images):
+                started = time.perf_counter()
+                tracker.estimate(Frame(k, 0.0, image))
+                tracked_s.append(time.perf_counter() - started)
+                started = time.perf_counter()
+                estimate(Frame(k, 0.0, image), learned)
+                searched_s.append(time.perf_counter() - started)
+            results[f"vision_tracked_ms_per_frame_{name}_swimmer"] = (
+                statistics.median(tracked_s[2:]) * 1e3
+            )
+            results[f"vision_search_ms_per_frame_{name}_swimmer"] = (
+                statistics.median(searched_s) * 1e3
+            )
+    finally:
+        cv2.setNumThreads(threads)
+    return results
 
 
 def loop_latency(

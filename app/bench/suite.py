@@ -159,6 +159,7 @@ def run_all(quick: bool = False) -> dict[str, Any]:
     results.update(force_evaluation(3 if quick else 15))
     results["force_spheres"] = BENCH_SPHERES
     results.update(bench_loop.vision_speed(20 if quick else 200))
+    results.update(bench_loop.vision_family_speed(10 if quick else 150))
     results.update(bench_loop.loop_latency(1.0 if quick else 10.0))
     results.update(bench_loop.loop_rate(1.0 if quick else 10.0))
     results.update(bench_rates.rate_benchmarks(1.0 if quick else 30.0, 0.5 if quick else 10.0))

@@ -135,6 +135,7 @@ def test_bench_prints_the_measured_keys():
         "api_restart_s",
         "estop_latency_ms",
         "coil_writer_woke_late_ms_max_143fps_own_process",
+        "vision_tracked_ms_per_frame_largest_swimmer",
         "served_coil_stream_held_143fps_grpc",
     ):
         assert key in out

@@ -13,10 +13,11 @@ import numpy as np
 from app.config import RigConfig
 from app.loop.vision import VisionSettings, estimate
 from drivers.base import Frame, Region
+from simulators.twin.family import FAMILY
 from tests.console import helixlab
 from tests.poses import UNEVEN
 from tests.silhouette import exact_position_mm
-from tests.swimmers import FAMILY, lighting, pose, shot, x_extent_mm
+from tests.swimmers import lighting, pose, shot, x_extent_mm
 
 SETTINGS = VisionSettings(xy=Region(0, 0, 575, 284), xz=Region(0, 475, 575, 264))
 SMALLEST = FAMILY[0]  # 1 mm long: shorter than the default filters' shortest swimmer

@@ -13,9 +13,10 @@ import pytest
 from app.calibration.swimmer import learn
 from app.loop.vision import VisionSettings, estimate
 from drivers.base import Frame, Region
+from simulators.twin.family import FAMILY
 from tests.poses import UNEVEN
 from tests.silhouette import exact_position_mm
-from tests.swimmers import FAMILY, empty_shot, lighting, pose, shot, x_extent_mm
+from tests.swimmers import empty_shot, lighting, pose, shot, x_extent_mm
 
 SETTINGS = VisionSettings(xy=Region(0, 0, 575, 284), xz=Region(0, 475, 575, 264))
 FRAMES = 50
