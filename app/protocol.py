@@ -60,7 +60,7 @@ import tempfile
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -94,6 +94,7 @@ class Op(StrEnum):
     CAMPAIGN_RESUME = "campaign_resume"  # {id}
     CAMPAIGN_ABORT = "campaign_abort"  # {id}
     CAMPAIGN_CLEAR = "campaign_clear"
+    LEARN_SWIMMER = "learn_swimmer"  # {at_px}: the vision's filters from the latest frame
     FRAMES = "frames"  # {fps}: images into the ring at most this often (0: none)
     TELEMETRY = "telemetry"  # {fps}: snapshots at most this often (0: none)
 
@@ -102,7 +103,7 @@ CONTROL_OPS = frozenset(
     {
         Op.INITIALIZE, Op.START, Op.ACOUSTIC_ON, Op.ACOUSTIC_OFF, Op.STOP, Op.RESET,
         Op.CONFIGURE, Op.RECORD, Op.CAMPAIGN_SUBMIT, Op.CAMPAIGN_PAUSE, Op.CAMPAIGN_RESUME,
-        Op.CAMPAIGN_ABORT, Op.CAMPAIGN_CLEAR,
+        Op.CAMPAIGN_ABORT, Op.CAMPAIGN_CLEAR, Op.LEARN_SWIMMER,
     }
 )  # fmt: skip
 
@@ -157,6 +158,13 @@ class CampaignArgs(Args):
     id: str = Field(max_length=64)
 
 
+PixelIndex = Annotated[float, Field(ge=0, le=100_000)]
+
+
+class LearnSwimmerArgs(Args):
+    at_px: tuple[PixelIndex, PixelIndex] | None = None  # column, row in the whole image
+
+
 class FramesArgs(Args):
     fps: float = Field(ge=0, le=1_000)
 
@@ -187,6 +195,7 @@ ARGS: dict[Op, type[Args]] = {
     Op.CAMPAIGN_PAUSE: CampaignArgs,
     Op.CAMPAIGN_RESUME: CampaignArgs,
     Op.CAMPAIGN_ABORT: CampaignArgs,
+    Op.LEARN_SWIMMER: LearnSwimmerArgs,
     Op.FRAMES: FramesArgs,
     Op.TELEMETRY: FramesArgs,
 }  # the others take none

@@ -31,6 +31,8 @@ from app.api_process.schemas import (
     CampaignText,
     EstopReply,
     InitializeRequest,
+    LearnedSwimmerReply,
+    LearnSwimmerRequest,
     LimitRefusal,
     LockReply,
     LockRequest,
@@ -511,6 +513,19 @@ async def campaign_action(
 
 
 # --- calibrations ----------------------------------------------------------------------------
+
+
+@router.post("/vision/learn", responses={409: {}, 422: {}})
+async def learn_swimmer(
+    body: LearnSwimmerRequest, request: Request, api: ApiDep, _: Controller
+) -> LearnedSwimmerReply:
+    """The vision's filters (axis ranges, reference area) learned from the swimmer in the
+    latest frame, in both views: at `at_px` if given, else the candidate that takes the most
+    light. Nothing changes: the reply proposes them, with each view's outline to show over the
+    video, and `PUT /settings/vision` applies them (checked like any setting). 422 when no
+    swimmer shows in both views."""
+    reply = await ask(api, Op.LEARN_SWIMMER, body.model_dump(mode="json"), request)
+    return LearnedSwimmerReply.model_validate(reply)
 
 
 @router.post("/calibrate/hover", status_code=status.HTTP_201_CREATED, responses={409: {}, 507: {}})

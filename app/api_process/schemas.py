@@ -8,8 +8,8 @@ from pydantic import BaseModel, Field
 
 from app.campaigns.bounds import MAX_TEXT_CHARS
 from app.campaigns.spec import CalibrateHoverStep
-from app.config import PositionMm
-from app.protocol import InitializeArgs
+from app.config import PositionMm, VisionConfig
+from app.protocol import InitializeArgs, LearnSwimmerArgs
 
 
 class ModeReply(BaseModel):
@@ -31,6 +31,28 @@ class CalibrateHoverRequest(CalibrateHoverStep):
     action: Literal["calibrate_hover"] = "calibrate_hover"
     # None: where the swimmer is seen now; also checked against the channel and the view
     target_mm: tuple[PositionMm, PositionMm, PositionMm] | None = None
+
+
+class LearnSwimmerRequest(LearnSwimmerArgs):
+    """Where the swimmer is, if the operator clicked it (column, row of the whole image);
+    None: the candidate that takes the most light in each view."""
+
+
+class SwimmerSeenReply(BaseModel):
+    view: Literal["xy", "xz"]
+    area_px: float
+    major_axis_px: float
+    minor_axis_px: float
+    outline_px: list[list[tuple[int, int]]]  # each piece's contour, in the whole image's pixels
+
+
+class LearnedSwimmerReply(BaseModel):
+    """The filters learned from one frame, proposed: `PUT /settings/vision` applies them."""
+
+    frame: int
+    vision: VisionConfig
+    seen: list[SwimmerSeenReply]
+    fragment: str  # the same as a `[vision]` TOML section, with what was measured
 
 
 class LockRequest(BaseModel):

@@ -17,6 +17,7 @@ import statistics
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -34,6 +35,7 @@ OPEN = VisionConfig(minor_axis_px=(3.0, 1000.0), major_axis_px=(8.0, 4000.0), re
 MINOR_MARGIN = (0.6, 1.5)  # the measured range of the minor axis, widened by these factors
 MAJOR_MARGIN = (0.75, 1.3)  # … of the major axis
 MIN_DARKNESS_PX = 20.0  # a swimmer takes at least this much light (a dark pixel counts 1)
+OUTLINE_PIECES, OUTLINE_POINTS = 8, 400  # an outline's pieces and each one's points, at most
 
 
 class NoSwimmerError(ValueError):
@@ -52,6 +54,7 @@ class SwimmerSeen:
     box: tuple[int, int, int, int]  # in the view's region
     column_px: float  # its darkness-weighted centroid in the region
     row_px: float
+    outline_px: tuple[tuple[tuple[int, int], ...], ...] = ()  # its pieces' contours, region px
 
 
 @dataclass(frozen=True)
@@ -156,8 +159,22 @@ def _seen(
 ) -> SwimmerSeen:
     return SwimmerSeen(
         view, frame, component.area_px, component.major_axis_px, component.minor_axis_px,
-        component.candidate.box, centroid[0], centroid[1],
+        component.candidate.box, centroid[0], centroid[1], _outline(component),
     )  # fmt: skip
+
+
+def _outline(component: Component) -> tuple[tuple[tuple[int, int], ...], ...]:
+    """The contour of each piece of the component, within a pixel, in the region's pixels (for
+    the panel to draw over the video before the filters are applied)."""
+    x, y, _, _ = component.candidate.box
+    contours, _ = cv2.findContours(
+        component.candidate.mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE
+    )
+    pieces = []
+    for contour in contours[:OUTLINE_PIECES]:
+        points = cv2.approxPolyDP(contour, 1.0, True)[:, 0, :]
+        pieces.append(tuple((int(c) + x, int(r) + y) for c, r in points[:OUTLINE_POINTS]))
+    return tuple(pieces)
 
 
 def learn(

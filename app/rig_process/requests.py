@@ -18,6 +18,8 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
+from app.calibration.swimmer import NoSwimmerError
+from app.calibration.swimmer import learn as learn_swimmer
 from app.limits import LimitViolationError
 from app.loop.commands import (
     AcousticOff,
@@ -43,11 +45,13 @@ from app.protocol import (
     EstopArgs,
     FramesArgs,
     InitializeArgs,
+    LearnSwimmerArgs,
     LockReleaseArgs,
     LockTakeArgs,
     Op,
     RigError,
 )
+from app.rig import vision_settings
 from app.rig_process.publisher import Publisher
 from app.rig_process.service import RigService
 from app.rig_process.sessions import Session
@@ -99,6 +103,7 @@ class Requests:
             Op.CAMPAIGN_RESUME: self._campaign_action,
             Op.CAMPAIGN_ABORT: self._campaign_action,
             Op.CAMPAIGN_CLEAR: self._campaign_clear,
+            Op.LEARN_SWIMMER: self._learn_swimmer,
             Op.FRAMES: self._frames,
             Op.TELEMETRY: self._telemetry,
         }
@@ -318,6 +323,39 @@ class Requests:
 
     def _campaign_clear(self, session: Session, request_id: Any, op: Op, _: None) -> None:
         self._reply(session, request_id, {"cleared": self.service.campaigns.clear()})
+
+    def _learn_swimmer(
+        self, session: Session, request_id: Any, op: Op, args: LearnSwimmerArgs
+    ) -> None:
+        """The vision's filters learned from the latest frame, proposed (nothing applied): on
+        this session's thread, not the engine's."""
+        engine = self.service.engine
+        last = engine.last
+        if last is None or last.image is None:
+            raise RigError(ErrorKind.REFUSED, "no frame yet: wait for the camera")
+        settings = vision_settings(engine.config)
+        try:
+            learned = learn_swimmer([last.image], settings, args.at_px)
+        except NoSwimmerError as error:
+            raise RigError(ErrorKind.INVALID, str(error)) from None
+        regions = {"xy": settings.xy, "xz": settings.xz}
+        seen = [
+            {
+                "view": s.view,
+                "area_px": s.area_px,
+                "major_axis_px": s.major_axis_px,
+                "minor_axis_px": s.minor_axis_px,
+                "outline_px": [
+                    [[c + regions[s.view].x, r + regions[s.view].y] for c, r in piece]
+                    for piece in s.outline_px
+                ],
+            }
+            for s in learned.seen
+        ]
+        vision = learned.vision.model_dump(mode="json")
+        fragment = learned.fragment(f"frame {last.frame}")
+        self._reply(session, request_id, {"frame": last.frame, "vision": vision, "seen": seen,
+                                          "fragment": fragment})  # fmt: skip
 
     def _frames(self, session: Session, request_id: Any, op: Op, args: FramesArgs) -> None:
         session.frames_fps = min(args.fps, self.service.config.camera.fps)

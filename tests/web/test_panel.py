@@ -4,6 +4,7 @@ and campaigns, in Chromium against a live server on the simulated rig."""
 import csv
 import time
 
+import httpx
 import numpy as np
 import pytest
 from playwright.sync_api import Page, expect
@@ -297,3 +298,49 @@ def test_video_pauses_while_the_tab_is_hidden_and_plots_keep_a_bounded_window(pa
     assert kept[0] == 101  # 9.00–10.00 s, at 100 Hz
     assert kept[1] == pytest.approx(9.0)
     assert kept[2] == 1000
+
+
+def test_the_operator_learns_the_swimmer_sees_its_outline_and_applies_the_filters(panels, rig, api):
+    """ "Learn this swimmer", a click on it: its outline in both views over the video, the
+    filters measured; nothing changes until "Apply", which goes through PUT /settings/vision."""
+    vision = api.get("/settings/vision").json()
+    script = take_lock(api)  # a script brings the swimmer into view, then leaves the rig
+    api.post(
+        "/initialize", json={"target_mm": [9.0, 0.0, 0.0], "timeout_s": REACH_S}, headers=script
+    )
+    wait_for(lambda: api.get("/state").json()["mode"] == "START", timeout_s=REACH_S)
+    refused = httpx.post(f"{rig}/api/v1/vision/learn", json={}, timeout=15)
+    assert refused.status_code == 423  # the lock's holder only
+    api.request("DELETE", "/lock", headers=script)
+    page = panels.open(rig)
+    learn = page.get_by_test_id("learn-swimmer")
+    expect(learn.get_by_role("button", name="Learn this swimmer")).to_be_disabled()
+    button(page, "Take lock").click()
+    learn.get_by_role("button", name="Learn this swimmer").click()
+    expect(learn).to_contain_text("click the swimmer")
+    seen = api.get("/state").json()["estimate"]
+    click_view_at(page, (seen["x_mm"], seen["y_mm"], seen["z_mm"]), "xy")
+    proposal = page.get_by_test_id("learn-proposal")
+    expect(proposal).to_be_visible(timeout=10_000)
+    learned = page.evaluate("window.helixlabPanel.store.state.learn.proposal")
+    assert sorted(s["view"] for s in learned["seen"]) == ["xy", "xz"]
+    layout = camera_layout(RigConfig())
+    for s in learned["seen"]:  # each outline around the swimmer, in its own view's region
+        region = layout.region(s["view"])
+        points = np.concatenate([np.array(piece) for piece in s["outline_px"]])
+        assert np.all((points[:, 1] >= region.y) & (points[:, 1] < region.y + region.height))
+        ((column, _),) = layout.to_pixels(np.array([[seen["x_mm"], 0, 0]]) * 1e-3, s["view"])
+        assert points[:, 0].min() < column < points[:, 0].max()
+    minor, major = learned["vision"]["minor_axis_px"], learned["vision"]["major_axis_px"]
+    expect(page.get_by_test_id("learned-filters")).to_contain_text(f"{major[0]:.4g}")
+    page.wait_for_function("window.helixlabPanel.stats.videoFrames > 3")
+    shoot(page, "16-learn-swimmer")
+    assert api.get("/settings/vision").json() == vision  # not yet
+    proposal.get_by_role("button", name="Apply to the vision").click()
+    expect(page.get_by_test_id("notice").last).to_contain_text("applied")
+    applied = api.get("/settings/vision").json()
+    assert applied["minor_axis_px"] == pytest.approx(minor)
+    assert applied["major_axis_px"] == pytest.approx(major)
+    assert applied["ref_area_px"] == pytest.approx(learned["vision"]["ref_area_px"])
+    assert api.get("/state").json()["estimate"]["found"]  # the swimmer, by the learned filters
+    api.put("/settings/vision", json=vision, headers=take_lock(api))  # for the tests after

@@ -3,6 +3,7 @@ import { useState } from "preact/hooks";
 
 import { EventLog } from "./events.js";
 import { html } from "./html.js";
+import { LearnSwimmer } from "./learn.js";
 import { LivePlots } from "./plots.js";
 import { act } from "./status.js";
 import { store, useStore } from "./store.js";
@@ -81,6 +82,7 @@ function ModeControls() {
         disabled=${!(transition === "stop" ? control.can : manual) || !allowed.includes(transition)}
         onClick=${() => press(transition, path)}>${label}</button>`)}
     </div>
+    <${LearnSwimmer} can=${control.can} />
   </section>`;
 }
 

@@ -16,6 +16,7 @@ export const store = {
     events: [], // the live event log, newest last
     target: null, // the INITIALIZE target being edited, [x, y, z] mm
     calibration: null, // the id of the hover calibration's campaign, until accepted or discarded
+    learn: null, // "Learn this swimmer": {picking}, {busy}, or {proposal} until applied or discarded
   },
   set(patch) {
     Object.assign(this.state, patch);

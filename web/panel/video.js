@@ -1,12 +1,14 @@
 // Live two-view video on a canvas, with the overlay drawn here from the telemetry of the same
 // frame, or the latest before it (each video message starts with its frame number; both come
 // at the display's rate, not always of the same frames): regions, estimate, target, its
-// threshold box, the last seconds' trail. A click sets the target: x–y view → x, y; x–z → x, z.
+// threshold box, the last seconds' trail, a learned outline while it is proposed. A click sets
+// the target: x–y view → x, y; x–z → x, z (or, after "Learn this swimmer", picks the swimmer).
 // The video socket closes while the tab is hidden.
 import { useEffect, useRef } from "preact/hooks";
 
 import { Channel } from "./connection.js";
 import { html } from "./html.js";
+import { drawLearned, learnAt } from "./learn.js";
 import { stats, store, telemetryBus } from "./store.js";
 import { centre, fromPixel, toPixel } from "./view.js";
 
@@ -115,6 +117,7 @@ export function Video() {
           ctx.drawImage(bitmap, 0, 0);
           const view = store.state.server && store.state.server.view;
           if (view) drawOverlay(ctx, view, telemetryOf(frames, frame), trail, store.state.target);
+          drawLearned(ctx);
           label.current.textContent = `frame ${frame}`;
           stats.videoFrames += 1;
         }
@@ -153,6 +156,10 @@ export function Video() {
     const box = c.getBoundingClientRect();
     const column = ((event.clientX - box.left) / box.width) * c.width;
     const row = ((event.clientY - box.top) / box.height) * c.height;
+    if (store.state.learn && store.state.learn.picking) {
+      learnAt([column, row]); // "Learn this swimmer": this click picks it
+      return;
+    }
     const hit = fromPixel(view, column, row);
     if (!hit) return;
     const target = [...(store.state.target || centre(view))];
@@ -168,6 +175,7 @@ export function Video() {
       <span class="legend"><i style="color:${COLOURS.estimate}">+ estimate</i>
       <i style="color:${COLOURS.target}">+ target, threshold</i>
       <i style="color:${COLOURS.trail}">— trail ${TRAIL_S} s</i>
-      <i style="color:${COLOURS.pending}">+ new target</i></span></div>
+      <i style="color:${COLOURS.pending}">+ new target</i>
+      <i style="color:#0891b2">○ learned outline</i></span></div>
   </section>`;
 }
