@@ -376,6 +376,13 @@ class ServerConfig(Model):
     # what clients are shown, whatever the camera's rate: video frames (each JPEG-encoded once
     # for all) and, by default, telemetry snapshots per second; recording keeps every frame
     display_fps: Annotated[float, Field(ge=1, le=240)] = 30.0
+    # HTTPS and WSS with this certificate (PEM, with its chain) and its key; `helixlab serve
+    # --tls-cert/--tls-key` give them too. Needed on any address but loopback, unless…
+    tls_certfile: Path | None = None
+    tls_keyfile: Path | None = None
+    # … a reverse proxy that terminates TLS is in front, at this address: its X-Forwarded-For
+    # and -Proto headers are believed from it alone (`app/api_process/transport.py`)
+    trusted_proxy: str = Field(default="", max_length=200, pattern=r"^[0-9A-Fa-f.:/, ]*$")
 
 
 class LimitsConfig(Model):

@@ -8,6 +8,7 @@ import os
 import re
 import signal
 import socket
+import ssl
 import subprocess
 import tempfile
 import time
@@ -31,12 +32,15 @@ def start_server(
     virtual_time: bool = True,
     config: Path | None = None,
     supervised: bool = True,
+    tls: tuple[Path, Path] | None = None,
 ) -> subprocess.Popen:
     """The server, once it answers (AssertionError with its log otherwise). Its stderr goes to a
     file, `server.log_path`, not a pipe: a pipe nobody reads would block a chatty server.
     Supervised, the process returned is the supervisor's; `rig_pid(it)` and `api_pid(it)` are
-    its children's."""
+    its children's. `tls`: a certificate and its key, served over HTTPS (and waited for so)."""
     arguments = ["serve", "--data-dir", str(data_dir), "--port", str(port)]
+    if tls is not None:
+        arguments += ["--tls-cert", str(tls[0]), "--tls-key", str(tls[1])]
     if virtual_time:
         arguments.append("--virtual-time")
     if not supervised:
@@ -49,7 +53,11 @@ def start_server(
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
         try:
-            httpx.get(f"http://127.0.0.1:{port}/", timeout=1.0)
+            if tls is None:
+                httpx.get(f"http://127.0.0.1:{port}/", timeout=1.0)
+            else:
+                trusted = ssl.create_default_context(cafile=str(tls[0]))
+                httpx.get(f"https://127.0.0.1:{port}/", timeout=1.0, verify=trusted)
             return server
         except httpx.TransportError:
             if server.poll() is not None:

@@ -17,7 +17,16 @@ from fastapi import APIRouter, Body, Depends, HTTPException, Query, Request, Res
 from fastapi.responses import FileResponse
 from pydantic import BaseModel
 
-from app.api_process.access import LOCK_COOKIE, Caller, api_of, holds_lock, lock_key, role
+from app.api_process.access import (
+    LOCK_COOKIE,
+    TOKEN_COOKIE,
+    Caller,
+    api_of,
+    holds_lock,
+    lock_key,
+    presented_token,
+    role,
+)
 from app.api_process.context import Api
 from app.api_process.intake import queued
 from app.api_process.schemas import (
@@ -296,8 +305,32 @@ async def record(request: Request, api: ApiDep, _: Controller) -> StatusReply:
 # --- the lock --------------------------------------------------------------------------------
 
 
+def _set_cookie(request: Request, response: Response, name: str, value: str) -> None:
+    """A cookie no script reads, sent only to this site, and only over TLS when the request
+    came over it (the server's own, or a trusted proxy's: `transport`)."""
+    secure = request.url.scheme == "https"
+    response.set_cookie(name, value, httponly=True, samesite="strict", secure=secure)
+
+
+@router.post("/session")
+async def start_session(request: Request, response: Response, caller: Observer) -> CallerReply:
+    """The token presented (`Authorization: Bearer …`) kept in the `helixlab_token` cookie,
+    HttpOnly (and Secure over TLS): how the panel keeps it, out of any script's reach."""
+    token = presented_token(request)
+    if token:
+        _set_cookie(request, response, TOKEN_COOKIE, token)
+    return CallerReply(role=caller.role, name=caller.name)
+
+
+@router.delete("/session")
+async def end_session(response: Response, _: Observer) -> StatusReply:
+    response.delete_cookie(TOKEN_COOKIE)
+    return StatusReply(status="ended")
+
+
 @router.post("/lock", responses={409: {}})
 async def take_lock(
+    request: Request,
     response: Response,
     api: ApiDep,
     caller: Operator,
@@ -306,7 +339,7 @@ async def take_lock(
     body = body or LockRequest()
     args = {"holder": body.holder or caller.name, "by": caller.name, "force": body.force}
     lock = await ask(api, Op.LOCK_TAKE, args)
-    response.set_cookie(LOCK_COOKIE, lock["key"], httponly=True, samesite="strict")
+    _set_cookie(request, response, LOCK_COOKIE, lock["key"])
     return LockReply.model_validate(lock)
 
 

@@ -23,7 +23,9 @@ class ApiServer(uvicorn.Server):
         host: str,
         port: int,
         on_stop: Callable[[str], None] | None = None,
+        transport: dict[str, Any] | None = None,
     ) -> None:
+        """`transport`: TLS and whose forwarded headers to believe (`uvicorn_transport`)."""
         config = uvicorn.Config(
             app,
             host=host,
@@ -31,6 +33,7 @@ class ApiServer(uvicorn.Server):
             log_level="warning",
             timeout_graceful_shutdown=GRACE_S,
             ws_max_size=WS_MAX_MESSAGE_BYTES,
+            **(transport or {"proxy_headers": False}),
         )
         super().__init__(config)
         self._on_stop = on_stop

@@ -3,8 +3,10 @@
 Without --config it serves the simulated rig, paced by the wall clock (the SCPI simulator runs
 in the rig's process on loopback). Runs are recorded under the data root: --data-dir, else
 $HELIXLAB_DATA_DIR, else $XDG_DATA_HOME/helixlab (~/.local/share/helixlab). On any address
-but loopback it refuses to start unless the configuration has access tokens. All outputs are
-zero and off at start-up and at shutdown (Ctrl-C, SIGTERM).
+but loopback it refuses to start unless the configuration has access tokens, and TLS: its own
+(--tls-cert and --tls-key, or [server] tls_certfile and tls_keyfile: HTTPS and WSS), or a
+reverse proxy that terminates it, named by [server] trusted_proxy. All outputs are zero and
+off at start-up and at shutdown (Ctrl-C, SIGTERM).
 
 Three processes: a small supervisor starts the rig's process (the engine and the instruments,
 at a higher scheduling priority where the OS allows it; no TCP port) and the API's (the web);
@@ -20,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import gc
-import ipaddress
 import os
 import signal
 import socket
@@ -28,6 +29,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from app.api_process.transport import check_transport, is_loopback, with_tls
 from app.cli.output import note
 from app.cli.ranges import count
 from app.config import RigConfig, load_config
@@ -44,6 +46,8 @@ def register(commands: Any) -> None:
     p.add_argument("--host", default="127.0.0.1")
     p.add_argument("--port", type=count(0, 65535), default=8000)
     p.add_argument("--data-dir", type=Path, help="where runs and the catalog are kept")
+    p.add_argument("--tls-cert", type=Path, help="HTTPS and WSS: the certificate (PEM, chain)")
+    p.add_argument("--tls-key", type=Path, help="… and its private key (PEM)")
     p.add_argument(
         "--virtual-time", action="store_true", help="simulation as fast as the CPU allows (tests)"
     )
@@ -94,15 +98,6 @@ def check_port(host: str, port: int) -> None:
             raise ValueError(f"cannot listen on {host}:{port}: {error.strerror}") from None
 
 
-def is_loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
-
-
 def rig_command(args: argparse.Namespace, root: Path) -> list[str]:
     """The rig's process, for the supervisor to start."""
     command = [sys.executable, "-m", "app.rig_process", "--data-dir", str(root.resolve())]
@@ -119,16 +114,20 @@ def api_command(args: argparse.Namespace, root: Path) -> list[str]:
     command += ["--host", args.host, "--port", str(args.port)]
     if args.config is not None:
         command += ["--config", str(args.config.resolve())]
+    if args.tls_cert is not None and args.tls_key is not None:
+        command += ["--tls-cert", str(args.tls_cert.resolve())]
+        command += ["--tls-key", str(args.tls_key.resolve())]
     return command
 
 
 def run(args: argparse.Namespace) -> int:
-    config = load_config(args.config)
+    config = with_tls(load_config(args.config), args.tls_cert, args.tls_key)
     if not is_loopback(args.host) and not config.server.tokens:
         raise ValueError(
             f"refusing to serve on {args.host} without access tokens: add [[server.tokens]] "
             "to the configuration, or serve on 127.0.0.1"
         )
+    say(f"the API: {check_transport(config.server, args.host)}")
     root = usable_data_root(data_root(args.data_dir))
     check_port(args.host, args.port)
     if not args.no_supervisor:
@@ -145,6 +144,7 @@ def in_one_process(config: RigConfig, root: Path, host: str, port: int, virtual_
     here is only noted, so that the rig is closed (its run too) before the process ends."""
     from app.api_process.app import create_app
     from app.api_process.serving import ApiServer
+    from app.api_process.transport import uvicorn_transport
     from app.rig_process.host import RigHost
 
     received: list[int] = []
@@ -155,14 +155,16 @@ def in_one_process(config: RigConfig, root: Path, host: str, port: int, virtual_
             # What start-up made (the twin, compiled code) lives as long as the process: kept
             # out of the collector, a full collection stays short.
             gc.freeze()
-            say(f"serving on http://{host}:{port} (docs at /docs); data in {root}")
+            scheme = "https" if config.server.tls_certfile else "http"
+            say(f"serving on {scheme}://{host}:{port} (docs at /docs); data in {root}")
             if rig.service.read_only is not None:
                 say(f"READ-ONLY, nothing will be recorded: {rig.service.read_only}")
             if received:  # stopped while it started: nothing to serve
                 rig.make_safe(f"signal {signal.Signals(received[0]).name}")
                 return 0
             app = create_app(config, root, rig.socket_path)
-            ApiServer(app, host=host, port=port, on_stop=rig.make_safe).run()
+            transport = uvicorn_transport(config.server)
+            ApiServer(app, host=host, port=port, on_stop=rig.make_safe, transport=transport).run()
     finally:
         for number, handler in previous.items():
             signal.signal(number, handler)

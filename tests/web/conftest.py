@@ -78,9 +78,12 @@ class Panels:
         self.browser = browser
         self.opened: list[tuple[object, Guard]] = []
 
-    def open(self, url: str, *, wait_live: bool = True) -> Page:
+    def open(self, url: str, *, wait_live: bool = True, self_signed: bool = False) -> Page:
+        """`self_signed`: the server's certificate is one the test made (trusted as such)."""
         context = self.browser.new_context(
-            viewport={"width": 1400, "height": 1000}, accept_downloads=True
+            viewport={"width": 1400, "height": 1000},
+            accept_downloads=True,
+            ignore_https_errors=self_signed,
         )
         guard = Guard()
         context.route("**/*", guard.route)

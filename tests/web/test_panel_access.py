@@ -11,6 +11,7 @@ from playwright.sync_api import expect
 
 from tests.polling import wait_for
 from tests.servers import api_pid, free_port, kill_9, start_server, stop_server
+from tests.tls import self_signed
 from tests.web.conftest import shoot
 
 OBSERVER = "observer-token-0123456789"
@@ -151,6 +152,39 @@ def test_a_read_only_server_says_so_and_why_and_refuses_to_queue(panels, tmp_pat
         expect(notice).to_contain_text("make room and restart")
         expect(notice).to_contain_text("The data disk is full")  # in words, not "Error 507"
         shoot(page, "14-read-only")
+    finally:
+        panels.close()
+        stop_server(server)
+
+
+def test_over_tls_the_panel_works_unchanged_and_its_cookies_are_secure_and_httponly(
+    panels, tmp_path
+):
+    """HTTPS and WSS with a certificate the test made: the token prompt, live telemetry and
+    video, the lock; the token and the lock are kept in cookies no script can read, sent over
+    TLS only."""
+    certificate = self_signed(tmp_path)
+    config = tmp_path / "rig.toml"
+    config.write_text(f'[[server.tokens]]\ntoken = "{OPERATOR}"\nrole = "operator"\n')
+    port = free_port()
+    server = start_server(
+        tmp_path / "data", port, virtual_time=False, config=config, tls=certificate
+    )
+    try:
+        page = panels.open(f"https://127.0.0.1:{port}", wait_live=False, self_signed=True)
+        page.guard.allowed.append(re.compile(r"status of 401"))  # before the token
+        page.locator('input[name="token"]').fill(OPERATOR)
+        page.get_by_role("button", name="Use this token").click()
+        expect(page.get_by_test_id("connection")).to_have_text("live", timeout=30_000)
+        page.wait_for_function("window.helixlabPanel.stats.videoFrames > 3")  # WSS video
+        page.get_by_role("button", name="Take lock").click()
+        expect(page.get_by_test_id("lock")).to_contain_text("you")
+        cookies = {c["name"]: c for c in page.context.cookies()}
+        for name in ("helixlab_token", "helixlab_lock"):
+            assert cookies[name]["secure"], name
+            assert cookies[name]["httpOnly"], name
+        assert page.evaluate("document.cookie") == ""  # nothing a script can read
+        shoot(page, "17-panel-over-tls")
     finally:
         panels.close()
         stop_server(server)

@@ -2,6 +2,7 @@
 import { render } from "preact";
 import { useEffect, useState } from "preact/hooks";
 
+import { API } from "./api.js";
 import { CampaignsPage } from "./campaigns.js";
 import { connect, refreshState } from "./connection.js";
 import { html } from "./html.js";
@@ -34,13 +35,21 @@ function TokenPrompt() {
   const [refused, setRefused] = useState(false);
   const submit = async (event) => {
     event.preventDefault();
-    document.cookie = `helixlab_token=${encodeURIComponent(token.trim())}; path=/; SameSite=Strict`;
+    // The server keeps it in an HttpOnly cookie (Secure over TLS): no script reads it again.
+    const reply = await fetch(`${API}/session`, {
+      method: "POST",
+      headers: { Authorization: `Bearer ${token.trim()}` },
+      credentials: "same-origin",
+    }).catch(() => null);
+    if (!reply || !reply.ok) {
+      setRefused(true);
+      return;
+    }
     await refreshState(); // opens the telemetry socket once the token is accepted
-    setRefused(true); // still here: the server did not accept it
   };
   return html`<form class="token" onSubmit=${submit}>
     <h2>This rig needs a token</h2>
-    <p>Paste the token you were given (observer or operator). It is kept in a cookie for this site.</p>
+    <p>Paste the token you were given (observer or operator). The server keeps it in a cookie for this site that no page script can read.</p>
     <label>token <input type="password" name="token" value=${token} autocomplete="off"
       onInput=${(e) => setToken(e.target.value)} /></label>
     <button type="submit" disabled=${!token.trim()}>Use this token</button>
