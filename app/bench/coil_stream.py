@@ -31,7 +31,7 @@ from app.bench.processes import VERDICT
 from app.bench.served import Served, free_port, start, wait_until
 from app.config import DaqConfig, load_config
 
-THESIS_RIG = Path(__file__).resolve().parents[2] / "config" / "thesis-rig.toml"
+THESIS_RIG = Path(__file__).resolve().parents[2] / "presets" / "rigs" / "thesis-rig.toml"
 FPS = 143.0
 CHUNK_MS = 1.0
 

@@ -41,7 +41,7 @@ from app.bench.served import Served, frame_rate, start, wait_until
 if TYPE_CHECKING:
     from playwright.sync_api import Browser, Page
 
-THESIS_RIG = Path(__file__).resolve().parents[2] / "config" / "thesis-rig.toml"
+THESIS_RIG = Path(__file__).resolve().parents[2] / "presets" / "rigs" / "thesis-rig.toml"
 WS_CLIENTS = 3
 VERDICT = re.compile(r"longest heartbeat gap (\d+) ms \(limit (\d+) ms\)")
 

@@ -1,6 +1,6 @@
 """The closed loop at the camera's rates on the wall clock, recording as the server does.
 
-The thesis rig (`config/thesis-rig.toml`: the acA2440-75um read out on the lab's 576 × 740
+The thesis rig (`presets/rigs/thesis-rig.toml`: the acA2440-75um read out on the lab's 576 × 740
 views, its video JPEGs at quality 95) hovering in START at 30, 75 and 143 fps, each for a
 while, with a run recorded throughout:
 
@@ -28,7 +28,7 @@ from app.records.disk import DataDisk
 from app.records.recording import Recorder, VideoSettings, run_header
 from app.rig import assemble
 
-THESIS_RIG = Path(__file__).resolve().parents[2] / "config" / "thesis-rig.toml"
+THESIS_RIG = Path(__file__).resolve().parents[2] / "presets" / "rigs" / "thesis-rig.toml"
 RATES_FPS = (30.0, 75.0, 143.0)
 
 

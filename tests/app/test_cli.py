@@ -243,7 +243,7 @@ def test_check_rig_says_why_real_hardware_did_not_come_up():
     """The lab's example on this machine: no NI driver, no USB generator, no camera (pylon's
     emulator, which the camera tests switch on for the whole session, left off)."""
     no_emulator = {k: v for k, v in os.environ.items() if k != "PYLON_CAMEMU"}
-    lab_example = Path(__file__).parents[2] / "config" / "lab.example.toml"
+    lab_example = Path(__file__).parents[2] / "presets" / "rigs" / "lab.example.toml"
     done = helixlab("check-rig", "--config", str(lab_example), env=no_emulator)
     assert done.returncode == 1
     assert "FAIL  rig: assembly" in done.stdout

@@ -6,7 +6,7 @@ import pytest
 
 from app.config import TRANSDUCERS, RigConfig, load_config
 
-LAB_EXAMPLE = Path(__file__).parents[2] / "config" / "lab.example.toml"
+LAB_EXAMPLE = Path(__file__).parents[2] / "presets" / "rigs" / "lab.example.toml"
 
 
 def test_no_file_is_the_simulated_rig():

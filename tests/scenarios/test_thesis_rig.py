@@ -1,5 +1,5 @@
 """The thesis' rigs on the twin, against what the thesis saw. Its acoustic rig
-(`config/thesis-rig.toml`, §5.5): the printed swimmer hovers at f_m ≈ 18 Hz in puller mode,
+(`presets/rigs/thesis-rig.toml`, §5.5): the printed swimmer hovers at f_m ≈ 18 Hz in puller mode,
 falls at 3 Hz, slows as its glycerine thins over half an hour, and hangs head down.
 
 A rise at 10 Hz cannot hold in that rig: below step-out the swimmer advances a fixed distance
@@ -23,7 +23,7 @@ from app.rig import start_orientation, twin_config
 from simulators.twin.coils import rotating_field_currents
 from simulators.twin.twin import Twin, axis_angle_quaternion
 
-PRESET = load_config(Path(__file__).parents[2] / "config" / "thesis-rig.toml")
+PRESET = load_config(Path(__file__).parents[2] / "presets" / "rigs" / "thesis-rig.toml")
 MM = 1e-3
 THIRTY_MINUTES_C = 1.0  # the half-hour drift: −8.2 % viscosity, one degree warmer (or ≈ 0.6 %
 # more water, by Cheng's correlation); the thesis says only that runs 30 min apart differed

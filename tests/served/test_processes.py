@@ -23,7 +23,7 @@ from tests.console import HELIXLAB
 from tests.polling import wait_for
 from tests.servers import api_pid, free_port, rig_pid, start_server, stop_server
 
-THESIS_RIG = Path(__file__).parents[2] / "config" / "thesis-rig.toml"
+THESIS_RIG = Path(__file__).parents[2] / "presets" / "rigs" / "thesis-rig.toml"
 LISTEN = "0A"  # a TCP socket's state in /proc/net/tcp
 
 

@@ -389,7 +389,7 @@ def test_e_stop_latches_a_fault_naming_who_pressed_it_until_a_reset(client):
 
 def test_a_campaign_file_is_queued_from_its_text_or_refused_with_its_problem(client):
     locked(client)
-    text = (Path(__file__).parents[3] / "campaigns" / "acoustic-sweep.toml").read_text()
+    text = (Path(__file__).parents[3] / "presets" / "campaigns" / "acoustic-sweep.toml").read_text()
     queued = client.post("/api/v1/campaigns/text", json={"text": text, "format": "toml"})
     assert queued.status_code == 201
     record = client.get(f"/api/v1/campaigns/{queued.json()['id']}").json()

@@ -7,7 +7,7 @@ import pytest
 from app.campaigns.bounds import MAX_DEPTH, MAX_TEXT_CHARS, check_bounds
 from app.campaigns.spec import load_campaign
 
-CAMPAIGNS = Path(__file__).parents[3] / "campaigns"
+CAMPAIGNS = Path(__file__).parents[3] / "presets" / "campaigns"
 
 
 @pytest.mark.parametrize(

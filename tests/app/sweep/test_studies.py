@@ -1,6 +1,6 @@
-"""The two studies shipped under campaigns/, run as a researcher runs them (`helixlab sweep`,
-2 local workers), against what the thesis reports and what Stokes flow says. Their tables
-and plots are left under .artifacts/sweeps/."""
+"""The two studies shipped under presets/campaigns/, run as a researcher runs them
+(`helixlab sweep`, 2 local workers), against what the thesis reports and what Stokes flow
+says. Their tables and plots are left under .artifacts/sweeps/."""
 
 import json
 import shutil
@@ -12,7 +12,7 @@ from app.cli import main
 from app.sweep.store import read_table
 from tests.artifacts import ARTIFACTS
 
-CAMPAIGNS = Path(__file__).resolve().parents[3] / "campaigns"
+CAMPAIGNS = Path(__file__).resolve().parents[3] / "presets" / "campaigns"
 
 
 def sweep(name, tmp_path, capsys):
