@@ -443,9 +443,13 @@ def problems(error: ValidationError, whole: str = "") -> str:
 
 
 def load_config(path: Path | None = None) -> RigConfig:
-    """The configuration in `path`, or the simulated rig's defaults without one."""
+    """The configuration in `path` (a file, or the name of a rig preset: `app.presets`), or the
+    simulated rig's defaults without one."""
     if path is None:
         return RigConfig()
+    from app.presets import resolved
+
+    path = resolved(path, "rigs")
     try:
         data = tomllib.loads(path.read_text())
     except OSError as error:

@@ -33,11 +33,14 @@ def start_server(
     config: Path | None = None,
     supervised: bool = True,
     tls: tuple[Path, Path] | None = None,
+    helixlab: Path = HELIXLAB,
+    cwd: Path | None = None,
 ) -> subprocess.Popen:
     """The server, once it answers (AssertionError with its log otherwise). Its stderr goes to a
     file, `server.log_path`, not a pipe: a pipe nobody reads would block a chatty server.
     Supervised, the process returned is the supervisor's; `rig_pid(it)` and `api_pid(it)` are
-    its children's. `tls`: a certificate and its key, served over HTTPS (and waited for so)."""
+    its children's. `tls`: a certificate and its key, served over HTTPS (and waited for so).
+    `helixlab`, `cwd`: another installation's console script, run from elsewhere."""
     arguments = ["serve", "--data-dir", str(data_dir), "--port", str(port)]
     if tls is not None:
         arguments += ["--tls-cert", str(tls[0]), "--tls-key", str(tls[1])]
@@ -48,7 +51,7 @@ def start_server(
     if config is not None:
         arguments += ["--config", str(config)]
     with tempfile.NamedTemporaryFile(prefix="helixlab-serve-", suffix=".log", delete=False) as log:
-        server = subprocess.Popen([str(HELIXLAB), *arguments], stdout=log, stderr=log)
+        server = subprocess.Popen([str(helixlab), *arguments], stdout=log, stderr=log, cwd=cwd)
     server.log_path = Path(log.name)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:

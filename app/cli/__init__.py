@@ -18,6 +18,7 @@ from app.cli import (
     check_rig,
     estop,
     force,
+    presets,
     report,
     serve,
     sim_instrument,
@@ -46,6 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
         sweep,
         serve,
         estop,
+        presets,
     ):
         module.register(commands)
     return parser

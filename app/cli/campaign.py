@@ -24,6 +24,7 @@ from app.client import Client
 from app.config import load_config
 from app.loop.clock import WallClock
 from app.loop.engine import Engine
+from app.presets import resolved
 from app.records.recorded_campaign import recorded_campaign
 from app.rig import assemble, simulated
 
@@ -37,7 +38,9 @@ def register(commands: Any) -> None:
     )
     actions = p.add_subparsers(dest="campaign_command", required=True, metavar="ACTION")
     run_parser = actions.add_parser("run", help="run a campaign file on the simulated rig")
-    run_parser.add_argument("file", type=Path, help="the campaign, .json or .toml")
+    run_parser.add_argument(
+        "file", type=Path, help="the campaign, .json or .toml, or a preset's name"
+    )
     run_parser.add_argument("--sim", action="store_true", help="on the simulated rig (required)")
     run_parser.add_argument(
         "--virtual-time", action="store_true", help="as fast as the CPU allows, deterministic"
@@ -55,7 +58,7 @@ def register(commands: Any) -> None:
     )
     run_parser.set_defaults(handler=run)
     submit = actions.add_parser("submit", help="queue a campaign file on a running server")
-    submit.add_argument("file", type=Path, help="the campaign, .json or .toml")
+    submit.add_argument("file", type=Path, help="the campaign, .json or .toml, or a preset's name")
     submit.add_argument("--server", required=True, help="the server's URL, http://host:port")
     submit.add_argument("--token", help="an operator token (if the server has tokens)")
     submit.add_argument("--wait", action="store_true", help="follow it to the end (progress bar)")
@@ -65,7 +68,7 @@ def register(commands: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     if not args.sim:
         raise ValueError("campaigns run here on the simulated rig only: add --sim")
-    campaign = load_campaign(args.file)
+    campaign = load_campaign(resolved(args.file, "campaigns"))
     config = simulated(load_config(args.config), args.seed)
     planned = len(campaign.expanded())
     bar = ProgressBar(planned, campaign.name)
@@ -101,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def submit_campaign(args: argparse.Namespace) -> int:
-    campaign = load_campaign(args.file)
+    campaign = load_campaign(resolved(args.file, "campaigns"))
     with Client(args.server, token=args.token) as lab:
         lab.take_lock(holder="campaign submit")  # queueing is control: it needs the lock
         try:

@@ -33,6 +33,7 @@ from app.api_process.transport import check_transport, is_loopback, with_tls
 from app.cli.output import note
 from app.cli.ranges import count
 from app.config import RigConfig, load_config
+from app.presets import resolved
 
 
 def register(commands: Any) -> None:
@@ -42,7 +43,9 @@ def register(commands: Any) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--config", type=Path, help="the rig's TOML file")
+    p.add_argument(
+        "--config", type=Path, help="the rig's TOML file, or a preset's name (helixlab presets)"
+    )
     p.add_argument("--host", default="127.0.0.1")
     p.add_argument("--port", type=count(0, 65535), default=8000)
     p.add_argument("--data-dir", type=Path, help="where runs and the catalog are kept")
@@ -121,6 +124,8 @@ def api_command(args: argparse.Namespace, root: Path) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.config is not None:  # a preset's name becomes its file, for the processes started
+        args.config = resolved(args.config, "rigs")
     config = with_tls(load_config(args.config), args.tls_cert, args.tls_key)
     if not is_loopback(args.host) and not config.server.tokens:
         raise ValueError(

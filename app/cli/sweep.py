@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from app.cli.output import ProgressBar, note, print_json
+from app.presets import resolved
 from app.sweep.design import load_sweep, points
 from app.sweep.plots import plot
 from app.sweep.store import SweepStore, read_table
@@ -26,7 +27,7 @@ def register(commands: Any) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("file", type=Path, help="the sweep, .toml or .json")
+    p.add_argument("file", type=Path, help="the sweep, .toml or .json, or a preset's name")
     p.add_argument("--out", type=Path, help="the results' directory (default: FILE.sweep)")
     p.add_argument("--workers", type=int, default=2, help="local workers, one core each (2)")
     p.add_argument("--scheduler", help="an existing Dask cluster's scheduler, tls://HOST:PORT")
@@ -59,9 +60,13 @@ def run(args: argparse.Namespace) -> int:
     if given and args.scheduler is None:
         raise ValueError("--tls-ca-file, --tls-cert and --tls-key are for --scheduler")
     security = client_security(**given) if given else None
-    spec = load_sweep(args.file)
+    file = resolved(args.file, "campaigns")
+    spec = load_sweep(file)
     design = points(spec)
-    out = args.out or args.file.with_suffix(".sweep")
+    # beside the file; a preset's (in the package) in the working directory
+    out = args.out or (
+        file.with_suffix(".sweep") if file == args.file else Path(f"{args.file}.sweep")
+    )
     store = SweepStore(out)
     bar = ProgressBar(len(design), spec.name)
 
