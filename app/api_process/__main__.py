@@ -5,16 +5,20 @@ rig's process gets the CPU ahead of it; then it waits for the rig's socket and s
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from pathlib import Path
 
+from app import journal
 from app.api_process.transport import with_tls
 from app.config import load_config
 from app.supervisor.priority import lower_priority
 
+log = logging.getLogger("helixlab.api")
+
 
 def say(message: str) -> None:
-    print(f"helixlab api: {message}", file=sys.stderr, flush=True)
+    log.info(message)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -26,6 +30,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--tls-cert", type=Path)
     parser.add_argument("--tls-key", type=Path)
     args = parser.parse_args(argv)
+    journal.configure("api")
     config = with_tls(load_config(args.config), args.tls_cert, args.tls_key)
     priority = lower_priority(config.supervisor.api_nice)
 

@@ -18,6 +18,7 @@ from app.cli import (
     check_rig,
     estop,
     force,
+    install_service,
     presets,
     report,
     serve,
@@ -48,6 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
         serve,
         estop,
         presets,
+        install_service,
     ):
         module.register(commands)
     return parser

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import logging
 import os
 import signal
 import socket
@@ -29,6 +30,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from app import journal
 from app.api_process.transport import check_transport, is_loopback, with_tls
 from app.cli.output import note
 from app.cli.ranges import count
@@ -65,8 +67,11 @@ def register(commands: Any) -> None:
 STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT)
 
 
+log = logging.getLogger("helixlab.serve")
+
+
 def say(message: str) -> None:
-    print(f"helixlab: {message}", file=sys.stderr, flush=True)
+    log.info(message)
 
 
 def data_root(argument: Path | None) -> Path:
@@ -124,6 +129,7 @@ def api_command(args: argparse.Namespace, root: Path) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
+    journal.configure("serve")
     if args.config is not None:  # a preset's name becomes its file, for the processes started
         args.config = resolved(args.config, "rigs")
     config = with_tls(load_config(args.config), args.tls_cert, args.tls_key)

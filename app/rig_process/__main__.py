@@ -9,20 +9,25 @@ from __future__ import annotations
 
 import argparse
 import gc
+import logging
 import signal
 import sys
 import threading
 from pathlib import Path
 from types import FrameType
 
+from app import journal
 from app.config import load_config
 from app.supervisor.priority import raise_priority
 
 STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
 
 
+log = logging.getLogger("helixlab.rig")
+
+
 def say(message: str) -> None:
-    print(f"helixlab rig: {message}", file=sys.stderr, flush=True)
+    log.info(message)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -31,6 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--data-dir", type=Path, required=True)
     parser.add_argument("--virtual-time", action="store_true")
     args = parser.parse_args(argv)
+    journal.configure("rig")
     config = load_config(args.config)
     if args.virtual_time:
         priority = "as started (virtual time: nothing is paced)"

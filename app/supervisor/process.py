@@ -12,6 +12,7 @@ the rig ended, and the longest gap between its heartbeats against the limit — 
 from __future__ import annotations
 
 import ctypes
+import logging
 import os
 import select
 import signal
@@ -23,6 +24,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from types import FrameType
 
+from app import journal
 from app.config import RigConfig
 from app.records.catalog import Catalog
 from app.records.recovery import recover_runs
@@ -40,8 +42,11 @@ STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
 PR_SET_PDEATHSIG = 1
 
 
+log = logging.getLogger("helixlab.supervisor")
+
+
 def say(message: str) -> None:
-    print(f"helixlab supervisor: {message}", file=sys.stderr, flush=True)
+    log.info(message)
 
 
 def _start(name: str, command: Sequence[str], **options: object) -> subprocess.Popen[bytes]:
@@ -101,6 +106,7 @@ def supervise(
     when it had to be made safe. Stop signals are only noted (and passed on) until the end: a
     second Ctrl-C cannot interrupt the making safe. On the wall clock the supervisor asks for
     the rig's scheduling too: it must read the heartbeat as promptly as the rig sends it."""
+    journal.configure("supervisor")
     preload(config)
     if not virtual_time:
         s = config.supervisor

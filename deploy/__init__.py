@@ -1,0 +1,2 @@
+"""What a lab PC needs to run helixlab as a service: the systemd unit (package data, written
+by `helixlab install-service`)."""
