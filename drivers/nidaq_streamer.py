@@ -132,11 +132,13 @@ class CoilStreamer:
         return dataclasses.replace(up, path=self.spec.path)
 
     def stop(self) -> None:
-        """Ramp down and stop in the streaming process, which then ends."""
+        """Ramp down and stop in the streaming process, which then ends. A process that is
+        gone or does not answer has been killed and 0 V written from here: stopped too."""
         if self._commands is None:
             return
         try:
-            self._call("stop", timeout_s=REPLY_TIMEOUT_S + 2 * self.spec.ramp_s)
+            with contextlib.suppress(InstrumentError):
+                self._call("stop", timeout_s=REPLY_TIMEOUT_S + 2 * self.spec.ramp_s)
         finally:
             self._requested = CoilWaveform()
             self._end()

@@ -91,6 +91,7 @@ class Engine:
         self._within = 0  # consecutive updates within the threshold
         self.frames_behind = 0  # newer frames waiting at the camera when this one was grabbed
         self._not_steered = 0  # consecutive frames superseded by a newer one
+        self._behind_before = 0  # frames_behind at the last steering-mode frame
         self._last_seen_s = 0.0
         self._acquiring = False
         self._field = FieldCommand()
@@ -247,10 +248,15 @@ class Engine:
         return error
 
     def _superseded(self) -> bool:
-        """Whether a newer frame waits at the camera (the loop catching up after a stall): this
-        one is tracked and recorded, and steering waits for the newest — unless the loop has
-        been behind for a whole camera buffer, when it steers on what it has."""
-        if self.frames_behind == 0 or self._not_steered >= self.rig.camera.buffered_frames:
+        """Whether this frame is one the loop is catching up through: newer frames wait at the
+        camera, and it is the first of them or they are fewer than before (after a stall,
+        4, 3, 2, 1 waiting). It is tracked and recorded, and steering waits for the newest,
+        which is already there. A loop that stays behind (one waiting, frame after frame)
+        steers on what it has; so does one that skipped a whole camera buffer in a row."""
+        behind, before = self.frames_behind, self._behind_before
+        self._behind_before = behind
+        catching_up = behind > 0 and (before == 0 or behind < before)
+        if not catching_up or self._not_steered >= self.rig.camera.buffered_frames:
             self._not_steered = 0
             return False
         self._not_steered += 1

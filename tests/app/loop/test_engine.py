@@ -1,6 +1,5 @@
 """The engine driven through its real inputs (commands) on the simulated rig, in virtual time."""
 
-import itertools
 import threading
 
 import pytest
@@ -339,13 +338,12 @@ def test_after_a_stall_the_loop_records_the_frames_waiting_and_steers_on_the_new
     assert all(written for behind, written in seen if behind == 0)
 
 
-def test_a_loop_behind_for_a_whole_camera_buffer_steers_on_what_it_has():
+def test_a_loop_that_stays_behind_steers_on_what_it_has():
+    """Two frames waiting, frame after frame (a loop slower than the camera): waiting for the
+    newest would never steer; it steers on every one after the first (which Start took)."""
     seen = steered_frames(Stall(RigConfig().camera.fps, at_frame=1, frames=2.5, always=True), 40)
     assert all(behind == 2 for behind, _ in seen)
-    steered = [i for i, (_, written) in enumerate(seen) if written]
-    buffered = 10  # the simulated camera's buffers, as pylon's
-    assert len(steered) >= 3
-    assert max(b - a for a, b in itertools.pairwise(steered)) == buffered + 1
+    assert all(written for _, written in seen)
 
 
 def test_a_knocked_mirror_is_flagged_held_and_named_in_an_event(engine):
