@@ -20,7 +20,7 @@ family a lab prints (`tests/app/loop/test_vision_family.py`). A second candidate
 the filters as well (its area as near the reference, within AMBIGUOUS_AREA) makes the view
 ambiguous: no position, and the estimate's flag says so, rather than a guess.
 
-The other, measured: the binary component's centroid sits about 6 px (0.2 mm) tailward of
+The third, measured: the binary component's centroid sits about 6 px (0.2 mm) tailward of
 the silhouette's, because dilation adds area in proportion to perimeter and the thin tail has
 most of it. So the centroid is the darkness-weighted one over the chosen component's pixels,
 weight = 1 − pixel / background: the fraction of the light the swimmer takes, which does not
