@@ -31,7 +31,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
@@ -59,7 +59,6 @@ class NidaqStreamSpec:
     enable_line: str = ""
     watchdog_timeout_s: float = 0.5
     ready_line: str = ""
-    settings: dict[str, Any] = field(default_factory=dict)  # further keywords (tests)
 
     @property
     def path(self) -> str:
@@ -74,9 +73,7 @@ class CoilStreamer:
         self.spec = spec
         self._after_write = after_write
         self._requested = CoilWaveform()
-        self._latency_s = (
-            max(2, round(spec.chunk_s * spec.rate_hz)) + round(spec.lead_s * spec.rate_hz)
-        ) / spec.rate_hz  # until started; then as the card's clock made it
+        self._latency_s = spec.chunk_s + spec.lead_s  # as asked; once started, as the card made it
         self._lock = threading.Lock()  # one request at a time: the engine's, or one from outside
         self._process: Any = None
         self._commands: Connection | None = None
@@ -244,7 +241,7 @@ def _open(spec: NidaqStreamSpec, after_write: Callable[[], None]) -> tuple[Any, 
         spec.device, spec.channels, rate_hz=spec.rate_hz, chunk_s=spec.chunk_s,
         lead_s=spec.lead_s, ramp_s=spec.ramp_s, range_v=spec.range_v, grpc_options=options,
         after_write=after_write, enable_line=spec.enable_line,
-        watchdog_timeout_s=spec.watchdog_timeout_s, ready_line=spec.ready_line, **spec.settings,
+        watchdog_timeout_s=spec.watchdog_timeout_s, ready_line=spec.ready_line,
     )  # fmt: skip
     return output, release
 
