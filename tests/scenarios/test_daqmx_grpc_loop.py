@@ -59,6 +59,9 @@ def test_a_fault_of_the_device_is_a_fault_of_the_engine_with_outputs_at_zero(fau
         assert snapshots[-1].mode == Mode.START
         snapshots = run_while(engine, Mode.START, limit_s=5.0)
         outputs = [rig.simulated_daqmx.output(f"Dev1/ao{k}") for k in range(3)]
+        # The twin takes a change of drive when its time reaches the change's: the 0 V write
+        # is stamped at the device's time, which the twin may not have passed yet.
+        run(engine, 0.1)
         currents = rig.twin.coil_currents
     assert snapshots[-1].mode == Mode.FAULT
     assert any(words in engine.fault for words in said), engine.fault
