@@ -15,8 +15,13 @@ import time
 from pathlib import Path
 
 import httpx
+import pytest
 
 from tests.console import HELIXLAB
+
+# Serves a 143 fps rig on the wall clock (SCHED_RR, a core or more): two at once on this
+# 2-core machine starve each other's heartbeat, so these tests run one at a time.
+REALTIME = pytest.mark.xdist_group("realtime")
 
 
 def free_port() -> int:
@@ -39,8 +44,9 @@ def start_server(
     """The server, once it answers (AssertionError with its log otherwise). Its stderr goes to a
     file, `server.log_path`, not a pipe: a pipe nobody reads would block a chatty server.
     Supervised, the process returned is the supervisor's; `rig_pid(it)` and `api_pid(it)` are
-    its children's. `tls`: a certificate and its key, served over HTTPS (and waited for so).
-    `helixlab`, `cwd`: another installation's console script, run from elsewhere."""
+    its children's, and it is returned once the supervisor is armed (the rig's loop runs and
+    its heartbeat is watched). `tls`: a certificate and its key, served over HTTPS (and waited
+    for so). `helixlab`, `cwd`: another installation's console script, run from elsewhere."""
     arguments = ["serve", "--data-dir", str(data_dir), "--port", str(port)]
     if tls is not None:
         arguments += ["--tls-cert", str(tls[0]), "--tls-key", str(tls[1])]
@@ -61,13 +67,15 @@ def start_server(
             else:
                 trusted = ssl.create_default_context(cafile=str(tls[0]))
                 httpx.get(f"https://127.0.0.1:{port}/", timeout=1.0, verify=trusted)
-            return server
+            if not supervised or "supervisor: armed" in server.log_path.read_text():
+                return server  # supervised: up once the rig's loop runs and is watched
         except httpx.TransportError:
-            if server.poll() is not None:
-                raise AssertionError(server.log_path.read_text()) from None
-            time.sleep(0.2)
+            pass
+        if server.poll() is not None:
+            raise AssertionError(server.log_path.read_text())
+        time.sleep(0.2)
     server.kill()
-    raise AssertionError("the server did not come up")
+    raise AssertionError(f"the server did not come up: {server.log_path.read_text()}")
 
 
 def _announced(supervisor: subprocess.Popen, name: str) -> int:

@@ -150,11 +150,14 @@ def supervise(
             signal.signal(number, handler)
 
 
+def _limit(monitor: HeartbeatMonitor) -> str:
+    return "none" if monitor.timeout_s is None else f"{monitor.timeout_s * 1e3:.0f} ms"
+
+
 def _verdict(verdict: str, monitor: HeartbeatMonitor) -> None:
-    limit = "none" if monitor.timeout_s is None else f"{monitor.timeout_s * 1e3:.0f} ms"
     say(
         f"verdict: {verdict}; the longest heartbeat gap {monitor.longest_gap_s * 1e3:.0f} ms "
-        f"(limit {limit})"
+        f"(limit {_limit(monitor)})"
     )
 
 
@@ -173,7 +176,10 @@ def _watch(
         if ready:
             data = os.read(beats, READ_BYTES)
             if data:
+                armed = monitor.armed
                 monitor.receive(data, time.monotonic())
+                if monitor.armed and not armed:
+                    say(f"armed: the rig is up; heartbeat limit {_limit(monitor)}")
                 _log_long_gaps(monitor)
             else:
                 watching = []  # the write end closed: the rig is exiting or dead
