@@ -54,7 +54,9 @@ def register(commands: Any) -> None:
     p.add_argument("--tls-cert", type=Path, help="HTTPS and WSS: the certificate (PEM, chain)")
     p.add_argument("--tls-key", type=Path, help="… and its private key (PEM)")
     p.add_argument(
-        "--virtual-time", action="store_true", help="simulation as fast as the CPU allows (tests)"
+        "--virtual-time",
+        action="store_true",
+        help="simulation as fast as the CPU allows, at the camera's rate while idle (tests)",
     )
     p.add_argument(
         "--no-supervisor",

@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     journal.configure("rig")
     config = load_config(args.config)
     if args.virtual_time:
-        priority = "as started (virtual time: nothing is paced)"
+        priority = "as started (virtual time: paced only while idle)"
     else:
         s = config.supervisor
         priority = raise_priority(s.rig_nice, s.rig_realtime_priority)

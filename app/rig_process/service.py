@@ -16,9 +16,10 @@ from pathlib import Path
 from typing import Any
 
 from app.config import RigConfig
-from app.loop.clock import WallClock
+from app.loop.clock import IdlePace, WallClock
 from app.loop.commands import Command, EmergencyStop, ExternalFault, Note, Stop
 from app.loop.engine import Engine
+from app.loop.modes import Mode
 from app.loop.telemetry import Message, Snapshot
 from app.records.catalog import Catalog
 from app.records.disk import DataDisk
@@ -51,7 +52,7 @@ class RigService:
         if not read_only:
             recover_runs(self.catalog)
         beat = None if heartbeat is None else heartbeat.beat
-        pace = None if virtual_time else WallClock()
+        pace = IdlePace(self._idle) if virtual_time else WallClock()
         self.rig: Rig = assemble(config, pace=pace, after_coil_write=beat)
         try:
             self.engine = Engine(self.rig)
@@ -76,6 +77,18 @@ class RigService:
         except BaseException:
             self.rig.close()
             raise
+
+    def _idle(self) -> bool:
+        """Nothing to steer, record or run: the outputs are off and no campaign is active (a
+        campaign's next step may come any moment). Before the engine and the queue exist, the
+        rig is being assembled and nothing is paced."""
+        engine, campaigns = getattr(self, "engine", None), getattr(self, "campaigns", None)
+        return (
+            engine is not None
+            and campaigns is not None
+            and engine.mode in (Mode.IDLE, Mode.FAULT)
+            and campaigns.active_id is None
+        )
 
     def _supervised_by(self, heartbeat: HeartbeatSender) -> None:
         """Beats carry the engine's steps; the in-process model coil output, which has no
