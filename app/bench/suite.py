@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 import statistics
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -153,22 +153,55 @@ def force_evaluation(repeats: int) -> dict[str, float]:
     }
 
 
-def run_all(quick: bool = False) -> dict[str, Any]:
-    results: dict[str, Any] = {}
-    results.update(twin_real_time_factor(2.0 if quick else 20.0))
+def _twin(quick: bool) -> dict[str, Any]:
+    results = twin_real_time_factor(2.0 if quick else 20.0)
     results.update(force_evaluation(3 if quick else 15))
     results["force_spheres"] = BENCH_SPHERES
-    results.update(bench_loop.vision_speed(20 if quick else 200))
+    return results
+
+
+def _loop(quick: bool) -> dict[str, Any]:
+    results = bench_loop.vision_speed(20 if quick else 200)
     results.update(bench_loop.vision_family_speed(10 if quick else 150))
     results.update(bench_loop.loop_latency(1.0 if quick else 10.0))
     results.update(bench_loop.loop_rate(1.0 if quick else 10.0))
     results.update(bench_rates.rate_benchmarks(1.0 if quick else 30.0, 0.5 if quick else 10.0))
-    results.update(bench_daqmx.daqmx_benchmarks(1.0 if quick else 10.0, 20 if quick else 500))
+    return results
+
+
+def _coils(quick: bool) -> dict[str, Any]:
+    results = bench_daqmx.daqmx_benchmarks(1.0 if quick else 10.0, 20 if quick else 500)
     results.update(bench_coil_stream.coil_stream_benchmarks(1.0 if quick else 20.0))
-    results.update(bench_server.server_benchmarks(1.0 if quick else 10.0))
-    results.update(bench_panel.panel_benchmarks(1.0 if quick else 10.0))
-    results.update(bench_supervisor.supervisor_benchmarks(1 if quick else 5))
-    results.update(bench_processes.process_benchmarks(2.0 if quick else 60.0))
-    results.update(bench_report.report_benchmarks(1.0 if quick else 10.0))
+    return results
+
+
+def _after_the_run(quick: bool) -> dict[str, Any]:
+    results = bench_report.report_benchmarks(1.0 if quick else 10.0)
     results.update(bench_sweep.sweep_benchmarks(1.0 if quick else 10.0))
+    return results
+
+
+# The benchmarks by group, each independent of the others (`helixlab bench --only`): in the
+# order a full run takes them.
+GROUPS: dict[str, Callable[[bool], dict[str, Any]]] = {
+    "twin": _twin,
+    "loop": _loop,
+    "coils": _coils,
+    "server": lambda quick: bench_server.server_benchmarks(1.0 if quick else 10.0),
+    "panel": lambda quick: bench_panel.panel_benchmarks(1.0 if quick else 10.0),
+    "supervisor": lambda quick: bench_supervisor.supervisor_benchmarks(1 if quick else 5),
+    "processes": lambda quick: bench_processes.process_benchmarks(2.0 if quick else 60.0),
+    "after-the-run": _after_the_run,
+}
+
+
+def run_all(quick: bool = False, only: Sequence[str] = ()) -> dict[str, Any]:
+    """Every group's results, or those of the groups named in `only`, in GROUPS' order."""
+    unknown = sorted(set(only) - set(GROUPS))
+    if unknown:
+        raise ValueError(f"no benchmark group {', '.join(unknown)} (groups: {', '.join(GROUPS)})")
+    results: dict[str, Any] = {}
+    for name, group in GROUPS.items():
+        if not only or name in only:
+            results.update(group(quick))
     return results
