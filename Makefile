@@ -29,8 +29,9 @@ $(CHROMIUM):
 run: setup
 	$(BIN)/helixlab serve
 
+# In parallel, a worker per core; tests that share a fixture run on one (tests/conftest.py).
 test: setup
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n auto --dist loadgroup
 
 bench: setup  # stdout is the JSON alone
 	@$(BIN)/helixlab bench

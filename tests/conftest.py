@@ -2,9 +2,16 @@
 
 Property-based tests are derandomized by default so that CI is reproducible; to hunt for
 new counterexamples, run `HYPOTHESIS_PROFILE=explore make test`.
+
+`make test` runs the tests in parallel workers (pytest-xdist, `--dist loadgroup`). Tests that
+share one of our module- or session-scoped fixtures (a server, a browser, a recorded run) are
+grouped onto one worker here, so that it is built once; a test's own `xdist_group` mark
+(`tests.servers.REALTIME`) wins over that.
 """
 
+import inspect
 import os
+from pathlib import Path
 
 import pytest
 from hypothesis import settings
@@ -29,3 +36,31 @@ def server(daqmx):
     server = DaqmxServer(daqmx).start()
     yield server
     server.stop()
+
+
+TESTS = Path(__file__).resolve().parent
+
+
+def _shared_fixtures(item: pytest.Item) -> str | None:
+    """The group of the tests that share `item`'s broadest fixture of ours, if it is broader
+    than one test: a session fixture's name, or the module's id."""
+    shared: dict[str, set[str]] = {"session": set(), "module": set()}
+    for definitions in item._fixtureinfo.name2fixturedefs.values():  # type: ignore[attr-defined]
+        definition = definitions[-1]
+        scope = definition.scope
+        if scope in shared and Path(inspect.getfile(definition.func)).is_relative_to(TESTS):
+            shared[scope].add(definition.argname)
+    if shared["session"]:
+        return "+".join(sorted(shared["session"]))
+    if shared["module"]:
+        return item.nodeid.split("::")[0]
+    return None
+
+
+@pytest.hookimpl(tryfirst=True)  # before xdist reads the groups
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            group = _shared_fixtures(item)
+            if group is not None:
+                item.add_marker(pytest.mark.xdist_group(group))

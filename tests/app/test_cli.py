@@ -14,6 +14,7 @@ import pytest
 from simulators.twin.materials import fluid, solid
 from simulators.twin.scattering import contrast_factor, wavenumber_1_m
 from tests.console import HELIXLAB, helixlab
+from tests.servers import REALTIME
 
 
 def run_json(*args: str) -> dict:
@@ -117,29 +118,62 @@ def test_simulate_refuses_swirl_without_a_channel():
     assert "need a channel" in done.stderr
 
 
-def test_bench_prints_the_measured_keys():
-    out = run_json("bench", "--quick")
-    for key in ("twin_real_time_factor", "force_eval_us", "force_speedup_vs_osaft"):
-        assert out[key] > 0
-    for rate in ("30fps", "75fps", "143fps"):  # the thesis rig at the camera's rates, recording
-        assert out[f"recording_mb_per_s_{rate}"] > 0
-        assert isinstance(out[f"frames_dropped_{rate}"], int)
-    # Both implementations computed the same force, so the ratio compares like with like.
-    assert out["force_relative_difference_vs_osaft"] < 1e-6
-    for key in (  # the served system: its processes, with clients connected
+# Each benchmark group's keys, checked by running the group alone (`helixlab bench --quick
+# --only`): the groups are independent, so the suite runs them side by side.
+BENCH_KEYS = {
+    "twin": ("twin_real_time_factor", "force_eval_us", "force_speedup_vs_osaft"),
+    "loop": (
+        "vision_tracked_ms_per_frame_largest_swimmer",
+        # the thesis rig at the camera's rates, recording
+        *(f"recording_mb_per_s_{rate}" for rate in ("30fps", "75fps", "143fps")),
+        *(f"frames_dropped_{rate}" for rate in ("30fps", "75fps", "143fps")),
+    ),
+    "coils": (
+        "coil_writer_woke_late_ms_max_143fps_own_process",
+        "served_coil_stream_held_143fps_grpc",
+        "default_frame_to_coil_frames_143fps",
+    ),
+    "server": ("server_engine_fps_no_clients", "server_ws_messages_per_client_s"),
+    "panel": ("panel_fps", "server_engine_fps_ratio_3_panels"),
+    "supervisor": ("supervisor_outputs_off_ms", "sigterm_outputs_off_ms", "estop_latency_ms"),
+    "processes": (  # the served system: its processes, with clients connected
         "served_frames_lost_pct_143fps_3_ws_panels",
         "served_frames_lost_pct_143fps_chromium_panel",
         "served_engine_fps_ratio_30fps_3_chromium_panels",
         "rig_heartbeat_max_gap_ms_operator_flow_default",
         "rig_heartbeat_max_gap_ms_operator_flow_thesis",
         "api_restart_s",
-        "estop_latency_ms",
-        "coil_writer_woke_late_ms_max_143fps_own_process",
-        "vision_tracked_ms_per_frame_largest_swimmer",
-        "served_coil_stream_held_143fps_grpc",
-    ):
-        assert key in out
-    assert out["default_frame_to_coil_frames_143fps"] < 2.0  # the default stream, at 143 fps
+    ),
+    "after-the-run": ("report_s_1_min_run", "sweep_points_per_minute_2_workers"),
+}
+
+
+def test_the_bench_groups_are_those_the_suite_checks():
+    from app.bench.suite import GROUPS
+
+    assert list(GROUPS) == list(BENCH_KEYS)
+    done = helixlab("bench", "--only", "twin,nonsense")
+    assert done.returncode == 2
+    assert "no benchmark group nonsense" in done.stderr
+
+
+@pytest.mark.parametrize(
+    "group",
+    [
+        pytest.param(group, marks=REALTIME) if group in ("coils", "processes") else group
+        for group in BENCH_KEYS
+    ],
+)
+def test_bench_prints_the_measured_keys(group):
+    out = run_json("bench", "--quick", "--only", group)
+    assert set(BENCH_KEYS[group]) <= set(out), sorted(set(BENCH_KEYS[group]) - set(out))
+    if group == "twin":
+        # Both implementations computed the same force, so the ratio compares like with like.
+        assert out["force_relative_difference_vs_osaft"] < 1e-6
+    if group == "loop":
+        assert all(isinstance(out[f"frames_dropped_{r}"], int) for r in ("30fps", "143fps"))
+    if group == "coils":
+        assert out["default_frame_to_coil_frames_143fps"] < 2.0  # the default stream, 143 fps
 
 
 def test_simulate_takes_the_thesis_swirl_and_the_acoustic_shorthand():

@@ -16,8 +16,9 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.servers import free_port, start_server, stop_server
+from tests.servers import REALTIME, free_port, start_server, stop_server
 
+pytestmark = REALTIME  # it serves the thesis rig (143 fps) on the wall clock
 REPO = Path(__file__).resolve().parents[2]
 SITE_PACKAGES = Path(sysconfig.get_paths()["purelib"])  # the project's environment's
 
