@@ -7,57 +7,48 @@ Bad input (a ValueError from the models) is reported in one line, exit code 2, n
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import sys
 from collections.abc import Sequence
 
-from app.cli import (
-    bench,
-    calibrate,
-    campaign,
-    check_rig,
-    estop,
-    force,
-    install_service,
-    presets,
-    report,
-    serve,
-    sim_instrument,
-    simulate,
-    sweep,
-    track,
+# The subcommands, in the order `helixlab --help` lists them: module names under app.cli.
+COMMANDS = (
+    "force",
+    "simulate",
+    "bench",
+    "sim-instrument",
+    "check-rig",
+    "campaign",
+    "track",
+    "calibrate",
+    "report",
+    "sweep",
+    "serve",
+    "estop",
+    "presets",
+    "install-service",
 )
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """Every subcommand's parser, or `only` that one's: a command imports just its own module
+    (`helixlab serve` and `helixlab estop` start in a fraction of a second, not after the
+    twin, the vision and the reports have been imported)."""
     parser = argparse.ArgumentParser(
         prog="helixlab",
         description="Control software and physics twin of a magneto-acoustic microswimmer rig.",
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (
-        force,
-        simulate,
-        bench,
-        sim_instrument,
-        check_rig,
-        campaign,
-        track,
-        calibrate,
-        report,
-        sweep,
-        serve,
-        estop,
-        presets,
-        install_service,
-    ):
-        module.register(commands)
+    for name in COMMANDS if only is None else (only,):
+        importlib.import_module(f"app.cli.{name.replace('-', '_')}").register(commands)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = argv[0] if argv and argv[0] in COMMANDS else None
+    args = build_parser(command).parse_args(argv)
     try:
         code: int = args.handler(args)
     except ValueError as error:

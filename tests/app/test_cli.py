@@ -176,6 +176,26 @@ def test_bench_prints_the_measured_keys(group):
         assert out["default_frame_to_coil_frames_143fps"] < 2.0  # the default stream, 143 fps
 
 
+def test_a_command_imports_its_own_module_only():
+    """`helixlab serve` (the supervisor) and `helixlab estop` start without the twin, the
+    vision or the reports; the commands a lone parser knows are those of the whole one."""
+    from app.cli import COMMANDS, build_parser
+
+    subcommands = next(a for a in build_parser()._actions if a.dest == "command")
+    assert list(subcommands.choices) == list(COMMANDS)  # type: ignore[attr-defined]
+    probe = (
+        "import sys; from app.cli import build_parser; build_parser('serve'); "
+        "build_parser('estop'); "
+        "heavy = {'app.rig', 'simulators.twin.twin', 'matplotlib', 'app.loop.engine'}; "
+        "print(sorted(heavy & set(sys.modules)), file=sys.stderr)"
+    )
+    done = subprocess.run(
+        [str(HELIXLAB.parent / "python"), "-c", probe], capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stderr.strip() == "[]"
+
+
 def test_simulate_takes_the_thesis_swirl_and_the_acoustic_shorthand():
     from app.cli import build_parser
     from app.cli.simulate import swirl_rad_s
