@@ -6,6 +6,10 @@ dies leaves them running, as real instruments stay on: what the supervisor is te
 
 from __future__ import annotations
 
+import contextlib
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 from simulators.agilent33220a import Agilent33220A
 from simulators.daqmx_grpc.device import PCIE_6738, SimulatedDaqmx
 from simulators.daqmx_grpc.server import DaqmxServer
@@ -15,12 +19,25 @@ COIL_CHANNELS = ("Dev1/ao0", "Dev1/ao1", "Dev1/ao2")
 ENABLE_LINE = "Dev1/port0/line0"  # the amplifiers' Enable input
 
 
+# The boxes' server threads ask for SCHED_RR at this priority, below the rig's default 20: a
+# card's clock is hardware, and a simulated one must not fall behind because the machine is
+# busy (its generation would underflow while the rig's writer was on time).
+BOX_REALTIME_PRIORITY = 10
+
+
 class OutputBoxes:
     def __init__(self) -> None:
         self.daqmx = SimulatedDaqmx({"Dev1": PCIE_6738})
-        self.daqmx_server = DaqmxServer(self.daqmx).start()
         self.generator = Agilent33220A()
-        self.scpi = ScpiServer(self.generator, port=0).start()
+        # Threads take the scheduling of the thread that starts them: the servers are started
+        # from one that has raised its own (where allowed; else they run as this process does).
+        with ThreadPoolExecutor(1) as starter:
+            self.daqmx_server, self.scpi = starter.submit(self._start_servers).result()
+
+    def _start_servers(self) -> tuple[DaqmxServer, ScpiServer]:
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(BOX_REALTIME_PRIORITY))
+        return DaqmxServer(self.daqmx).start(), ScpiServer(self.generator, port=0).start()
 
     def rig_toml(self, chunk_ms: float = 20.0, lead_ms: float = 100.0) -> str:
         """A rig configuration's sections that drive these boxes (the camera stays simulated).
