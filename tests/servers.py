@@ -19,8 +19,9 @@ import pytest
 
 from tests.console import HELIXLAB
 
-# Serves a 143 fps rig on the wall clock (SCHED_RR, a core or more): two at once on this
-# 2-core machine starve each other's heartbeat, so these tests run one at a time.
+# Serves a rig on the wall clock (SCHED_RR; the thesis rig at 143 fps takes a core or more):
+# two at once on this 2-core machine starve each other's heartbeat, so these tests run one at
+# a time, on one worker (the others' tests, at normal priority, cannot take their CPU).
 REALTIME = pytest.mark.xdist_group("realtime")
 
 

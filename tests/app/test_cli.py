@@ -157,10 +157,13 @@ def test_the_bench_groups_are_those_the_suite_checks():
     assert "no benchmark group nonsense" in done.stderr
 
 
+SERVED_BENCH_GROUPS = ("coils", "server", "panel", "supervisor", "processes")  # wall clock
+
+
 @pytest.mark.parametrize(
     "group",
     [
-        pytest.param(group, marks=REALTIME) if group in ("coils", "processes") else group
+        pytest.param(group, marks=REALTIME) if group in SERVED_BENCH_GROUPS else group
         for group in BENCH_KEYS
     ],
 )

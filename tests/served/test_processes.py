@@ -23,6 +23,8 @@ from tests.console import HELIXLAB
 from tests.polling import wait_for
 from tests.servers import REALTIME, api_pid, free_port, rig_pid, start_server, stop_server
 
+pytestmark = REALTIME  # supervised servers on the wall clock
+
 THESIS_RIG = Path(__file__).parents[2] / "presets" / "rigs" / "thesis-rig.toml"
 LISTEN = "0A"  # a TCP socket's state in /proc/net/tcp
 
@@ -273,7 +275,6 @@ def test_an_e_stop_switches_the_outputs_off_past_an_engine_that_does_not_answer(
     assert events[-1]["kind"] == "supervisor"
 
 
-@REALTIME
 def test_an_operators_session_on_the_thesis_rig_never_trips_the_supervisor(tmp_path):
     """143 fps, its limit 100 ms: the docs, the schema three times, a recorded ACOUSTIC run and
     its report, a campaign queued and aborted — the supervisor never steps in."""

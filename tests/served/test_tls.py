@@ -11,8 +11,10 @@ import pytest
 from websockets.asyncio.client import connect
 
 from tests.console import helixlab
-from tests.servers import free_port, start_server, stop_server
+from tests.servers import REALTIME, free_port, start_server, stop_server
 from tests.tls import self_signed
+
+pytestmark = REALTIME  # servers on the wall clock
 
 TOKENS = '[[server.tokens]]\ntoken = "operator-token-0123456789"\nrole = "operator"\n'
 

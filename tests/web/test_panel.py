@@ -12,7 +12,10 @@ from playwright.sync_api import Page, expect
 from app.config import RigConfig
 from app.rig import camera_layout
 from tests.polling import wait_for
+from tests.servers import REALTIME
 from tests.web.conftest import shoot, take_lock
+
+pytestmark = REALTIME  # the panel's server on the wall clock
 
 REACH_S = 90  # INITIALIZE from a swimmer lying in the channel: 1–11 s on the twin
 

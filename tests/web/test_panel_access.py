@@ -10,9 +10,11 @@ import httpx
 from playwright.sync_api import expect
 
 from tests.polling import wait_for
-from tests.servers import api_pid, free_port, kill_9, start_server, stop_server
+from tests.servers import REALTIME, api_pid, free_port, kill_9, start_server, stop_server
 from tests.tls import self_signed
 from tests.web.conftest import shoot
+
+pytestmark = REALTIME  # servers on the wall clock
 
 OBSERVER = "observer-token-0123456789"
 OPERATOR = "operator-token-0123456789"

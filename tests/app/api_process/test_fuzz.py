@@ -11,7 +11,9 @@ import pytest
 import schemathesis
 from hypothesis import HealthCheck, Phase, given, settings
 
-from tests.servers import free_port, start_server, stop_server
+from tests.servers import REALTIME, free_port, start_server, stop_server
+
+pytestmark = REALTIME  # a live supervised server on the wall clock
 
 EXAMPLES_PER_OPERATION = 25
 

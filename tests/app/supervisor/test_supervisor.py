@@ -17,7 +17,9 @@ import pytest
 from app.records.catalog import Catalog
 from simulators.output_boxes import OutputBoxes
 from tests.polling import wait_for
-from tests.servers import children, free_port, rig_pid, start_server, stop_server
+from tests.servers import REALTIME, children, free_port, rig_pid, start_server, stop_server
+
+pytestmark = REALTIME  # supervised servers on the wall clock, real instruments
 
 SAFE_WITHIN_S = 1.0
 
