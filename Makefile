@@ -29,9 +29,12 @@ $(CHROMIUM):
 run: setup
 	$(BIN)/helixlab serve
 
-# In parallel, a worker per core; tests that share a fixture run on one (tests/conftest.py).
+# One test at a time by default: on this 2-core machine every parallel run tried flaked (the
+# README says which). `make test TEST_WORKERS=2` runs them in parallel, tests that share a
+# fixture on one worker and the wall-clock served ones one at a time (tests/conftest.py).
+TEST_WORKERS ?= 0
 test: setup
-	$(BIN)/python -m pytest -n auto --dist loadgroup
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
 
 bench: setup  # stdout is the JSON alone
 	@$(BIN)/helixlab bench

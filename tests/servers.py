@@ -42,8 +42,9 @@ def start_server(
     helixlab: Path = HELIXLAB,
     cwd: Path | None = None,
 ) -> subprocess.Popen:
-    """The server, once it answers (AssertionError with its log otherwise). Its stderr goes to a
-    file, `server.log_path`, not a pipe: a pipe nobody reads would block a chatty server.
+    """The server, once its API answers for the rig (AssertionError with its log otherwise).
+    Its stderr goes to a file, `server.log_path`, not a pipe: a pipe nobody reads would block a
+    chatty server.
     Supervised, the process returned is the supervisor's; `rig_pid(it)` and `api_pid(it)` are
     its children's, and it is returned once the supervisor is armed (the rig's loop runs and
     its heartbeat is watched). `tls`: a certificate and its key, served over HTTPS (and waited
@@ -64,11 +65,14 @@ def start_server(
     while time.monotonic() < deadline:
         try:
             if tls is None:
-                httpx.get(f"http://127.0.0.1:{port}/", timeout=1.0)
+                state = httpx.get(f"http://127.0.0.1:{port}/api/v1/state", timeout=1.0)
             else:
                 trusted = ssl.create_default_context(cafile=str(tls[0]))
-                httpx.get(f"https://127.0.0.1:{port}/", timeout=1.0, verify=trusted)
-            if not supervised or "supervisor: armed" in server.log_path.read_text():
+                url = f"https://127.0.0.1:{port}/api/v1/state"
+                state = httpx.get(url, timeout=1.0, verify=trusted)
+            # With tokens the state is not ours to read (401): answering is all that is seen.
+            connected = state.status_code != 200 or state.json()["rig_connected"]
+            if connected and (not supervised or "supervisor: armed" in server.log_path.read_text()):
                 return server  # supervised: up once the rig's loop runs and is watched
         except httpx.TransportError:
             pass

@@ -2,6 +2,7 @@
 in this process: who may connect (this user only, in a private directory), the versioned
 handshake, the framing's bounds, the order of events and replies, and the frame ring."""
 
+import contextlib
 import os
 import socket
 import stat
@@ -38,7 +39,8 @@ def raw(rig, message: dict) -> dict | None:
     with socket.socket(socket.AF_UNIX) as sock:
         sock.settimeout(10)
         sock.connect(str(rig.socket_path))
-        sock.sendall(encode(message))
+        with contextlib.suppress(BrokenPipeError):  # refused at the door: its words are here
+            sock.sendall(encode(message))
         return Receiver(sock).receive()
 
 
