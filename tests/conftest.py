@@ -3,10 +3,10 @@
 Property-based tests are derandomized by default so that CI is reproducible; to hunt for
 new counterexamples, run `HYPOTHESIS_PROFILE=explore make test`.
 
-`make test` runs the tests in parallel workers (pytest-xdist, `--dist loadgroup`). Tests that
-share one of our module- or session-scoped fixtures (a server, a browser, a recorded run) are
-grouped onto one worker here, so that it is built once; a test's own `xdist_group` mark
-(`tests.servers.REALTIME`) wins over that.
+`make test TEST_WORKERS=2` runs the tests in parallel workers (pytest-xdist, `--dist
+loadgroup`; serial is the default). Tests that share one of our module- or session-scoped
+fixtures (a server, a browser, a recorded run) are grouped onto one worker here, so that it is
+built once; a test's own `xdist_group` mark (`tests.servers.REALTIME`) wins over that.
 """
 
 import inspect
