@@ -171,9 +171,11 @@ def test_bench_prints_the_measured_keys(group):
     out = run_json("bench", "--quick", "--only", group)
     assert set(BENCH_KEYS[group]) <= set(out), sorted(set(BENCH_KEYS[group]) - set(out))
     if group == "twin":
+        assert all(out[k] > 0 for k in BENCH_KEYS["twin"])
         # Both implementations computed the same force, so the ratio compares like with like.
         assert out["force_relative_difference_vs_osaft"] < 1e-6
     if group == "loop":
+        assert all(out[f"recording_mb_per_s_{r}"] > 0 for r in ("30fps", "75fps", "143fps"))
         assert all(isinstance(out[f"frames_dropped_{r}"], int) for r in ("30fps", "143fps"))
     if group == "coils":
         assert out["default_frame_to_coil_frames_143fps"] < 2.0  # the default stream, 143 fps
