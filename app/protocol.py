@@ -23,7 +23,8 @@ rig → client
   - `refused`   {reason}
   - `telemetry` a frame's snapshot, at the rate asked: the WebSocket telemetry message itself
   - `event`     each event the engine publishes: the WebSocket event message itself
-  - `status`    what changes off the frame: {lock, active_run, campaign, settings, read_only}
+  - `status`    what changes off the frame: {lock, active_run, campaign, settings, read_only,
+                path}
   - `frame`     {frame, slot, sequence}: an image written into the ring, at the rate asked
   - `reply`     {id, ok: true, result} or {id, ok: false, error: {kind, message, detail}}
 
@@ -79,6 +80,8 @@ class Op(StrEnum):
     """What a client may ask of the rig."""
 
     INITIALIZE = "initialize"  # {target_mm, threshold_mm, timeout_s}
+    FOLLOW = "follow"  # {waypoints: [{position_mm, threshold_mm, dwell_s}], speed_mm_s, timeout_s}
+    JOG = "jog"  # {rate_hz, tilt_y_deg, tilt_z_deg}: resent while the operator holds it
     START = "start"
     ACOUSTIC_ON = "acoustic_on"
     ACOUSTIC_OFF = "acoustic_off"
@@ -101,9 +104,9 @@ class Op(StrEnum):
 
 CONTROL_OPS = frozenset(
     {
-        Op.INITIALIZE, Op.START, Op.ACOUSTIC_ON, Op.ACOUSTIC_OFF, Op.STOP, Op.RESET,
-        Op.CONFIGURE, Op.RECORD, Op.CAMPAIGN_SUBMIT, Op.CAMPAIGN_PAUSE, Op.CAMPAIGN_RESUME,
-        Op.CAMPAIGN_ABORT, Op.CAMPAIGN_CLEAR, Op.LEARN_SWIMMER,
+        Op.INITIALIZE, Op.FOLLOW, Op.JOG, Op.START, Op.ACOUSTIC_ON, Op.ACOUSTIC_OFF, Op.STOP,
+        Op.RESET, Op.CONFIGURE, Op.RECORD, Op.CAMPAIGN_SUBMIT, Op.CAMPAIGN_PAUSE,
+        Op.CAMPAIGN_RESUME, Op.CAMPAIGN_ABORT, Op.CAMPAIGN_CLEAR, Op.LEARN_SWIMMER,
     }
 )  # fmt: skip
 
@@ -116,6 +119,33 @@ class InitializeArgs(Args):
     target_mm: tuple[PositionMm, PositionMm, PositionMm]  # then the channel and the view
     threshold_mm: float = Field(0.1, gt=0, le=10)
     timeout_s: float = Field(60.0, gt=0, le=3_600)
+
+
+MAX_WAYPOINTS = 200
+
+
+class WaypointArgs(Args):
+    position_mm: tuple[PositionMm, PositionMm, PositionMm]  # then the channel and the view
+    threshold_mm: float = Field(0.1, gt=0, le=10)  # reached: every axis within it
+    dwell_s: float = Field(0.0, ge=0, le=3_600)  # held once reached
+
+
+class FollowArgs(Args):
+    """A path: its waypoints in order; without a speed, straight from each to the next, with
+    one, the reference moving along at it (`app.loop.path`)."""
+
+    waypoints: list[WaypointArgs] = Field(min_length=1, max_length=MAX_WAYPOINTS)
+    speed_mm_s: float | None = Field(None, gt=0, le=10)
+    timeout_s: float = Field(600.0, gt=0, le=86_400)
+
+
+class JogArgs(Args):
+    """The bounds of the schema; the rig's control settings bound them further (the maximum
+    tilt, the presets' f_down–f_up)."""
+
+    rate_hz: float = Field(ge=0, le=500)
+    tilt_y_deg: float = Field(0.0, ge=-89, le=89)
+    tilt_z_deg: float = Field(0.0, ge=-89, le=89)
 
 
 SETTINGS_SECTIONS: dict[str, type[BaseModel]] = {
@@ -187,6 +217,8 @@ class Pace:
 
 ARGS: dict[Op, type[Args]] = {
     Op.INITIALIZE: InitializeArgs,
+    Op.FOLLOW: FollowArgs,
+    Op.JOG: JogArgs,
     Op.CONFIGURE: ConfigureArgs,
     Op.ESTOP: EstopArgs,
     Op.LOCK_TAKE: LockTakeArgs,

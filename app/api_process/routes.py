@@ -39,7 +39,9 @@ from app.api_process.schemas import (
     CampaignSubmitted,
     CampaignText,
     EstopReply,
+    FollowRequest,
     InitializeRequest,
+    JogRequest,
     LearnedSwimmerReply,
     LearnSwimmerRequest,
     LimitRefusal,
@@ -159,6 +161,7 @@ async def state(request: Request, api: ApiDep, caller: Observer) -> StateReply:
         lock=lock,
         caller=CallerReply(role=caller.role, name=caller.name),
         read_only=status_.get("read_only"),
+        path=status_.get("path"),
         active_run=status_.get("active_run"),
         active_campaign=None if campaign is None else campaign["id"],
         rig_connected=link.connected.is_set(),
@@ -255,6 +258,25 @@ async def initialize(
     body: InitializeRequest, request: Request, api: ApiDep, _: Controller
 ) -> ModeReply:
     return await _mode(api, Op.INITIALIZE, request, body.model_dump())
+
+
+@router.post("/follow", responses={409: {}, 422: {}})
+async def follow(body: FollowRequest, request: Request, api: ApiDep, _: Controller) -> ModeReply:
+    """FOLLOW: steer along the path with INITIALIZE's control law and limits; START at its
+    end (hovering at the last waypoint), IDLE after `timeout_s`. A path with a waypoint outside
+    the channel or the view is refused whole (422) before anything moves: both are convex, so
+    its straight segments are inside too. A path opens a recorded run when none is open."""
+    return await _mode(api, Op.FOLLOW, request, body.model_dump())
+
+
+@router.post("/jog", responses={409: {}, 422: {}})
+async def jog(body: JogRequest, request: Request, api: ApiDep, _: Controller) -> ModeReply:
+    """JOG: the field at `rate_hz` about an axis leaning `tilt_y_deg` toward +y and
+    `tilt_z_deg` toward +z, open loop, for the lock holder only. A dead-man: without another
+    jog within 250 ms the rig returns to START, hovering where the swimmer is. Refused (422)
+    beyond the control's maximum tilt or outside f_down–f_up; the field goes through the
+    coils' limits as every other. `POST /start` releases it at once."""
+    return await _mode(api, Op.JOG, request, body.model_dump())
 
 
 @router.post("/start")

@@ -9,7 +9,7 @@ from pydantic import BaseModel, Field
 from app.campaigns.bounds import MAX_TEXT_CHARS
 from app.campaigns.spec import CalibrateHoverStep
 from app.config import PositionMm, VisionConfig
-from app.protocol import InitializeArgs, LearnSwimmerArgs
+from app.protocol import FollowArgs, InitializeArgs, JogArgs, LearnSwimmerArgs
 
 
 class ModeReply(BaseModel):
@@ -23,6 +23,16 @@ class EstopReply(ModeReply):
 
 class InitializeRequest(InitializeArgs):
     """Where to steer the swimmer, how close counts as there, and for how long to try."""
+
+
+class FollowRequest(FollowArgs):
+    """The path to steer along: its waypoints, each with the threshold that says it is reached
+    and its dwell; with `speed_mm_s`, the reference moves along the path at that speed."""
+
+
+class JogRequest(JogArgs):
+    """The rotation rate (between the presets' f_down and f_up) and the axis' lean toward +y
+    and +z; resend within 250 ms to keep jogging."""
 
 
 class CalibrateHoverRequest(CalibrateHoverStep):
@@ -224,6 +234,7 @@ class StateReply(BaseModel):
     lock: LockState | None
     caller: CallerReply
     read_only: str | None = None  # why nothing can be recorded or queued (disk full)
+    path: dict[str, Any] | None = None  # FOLLOW's path, while it runs: waypoints, speed, length
     active_run: str | None
     active_campaign: str | None
     rig_connected: bool = True  # False while the API has lost the rig's process

@@ -28,6 +28,7 @@ from app.campaigns.spec import (
     CalibrateHoverStep,
     Campaign,
     CheckCoilsStep,
+    FollowStep,
     HoverStep,
     InitializeStep,
     SetCoilsStep,
@@ -43,6 +44,7 @@ from app.loop.commands import (
     AcousticOn,
     Command,
     Configure,
+    Follow,
     Initialize,
     Note,
     Start,
@@ -52,6 +54,7 @@ from app.loop.control import FixedTarget
 from app.loop.engine import Engine
 from app.loop.field import Direction, propels_up
 from app.loop.modes import Mode, TransitionRefusedError
+from app.loop.path import Path
 from app.loop.telemetry import Snapshot
 from app.rig import rotational_mobility_rad_s_n_m
 from drivers.base import InstrumentError
@@ -155,6 +158,13 @@ class CampaignRunner:
             target = FixedTarget(step.target_mm)
             self._command(Initialize(target, step.threshold_mm, step.timeout_s))
             while self.engine.mode == Mode.INITIALIZE:
+                snapshots.append(self._frame())
+            if self.engine.mode == Mode.START:
+                return "reached"
+            return "fault" if self.engine.mode == Mode.FAULT else "timeout"
+        if isinstance(step, FollowStep):
+            self._command(Follow(Path.from_json(step.model_dump()), step.timeout_s))
+            while self.engine.mode == Mode.FOLLOW:
                 snapshots.append(self._frame())
             if self.engine.mode == Mode.START:
                 return "reached"

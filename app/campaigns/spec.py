@@ -1,7 +1,8 @@
 """What a campaign is: a validated list of experiment steps, with optional sweeps and repeats, as
 a file (JSON or TOML, the same fields) or a request's body.
 
-Steps: `initialize` (target_mm, threshold_mm, timeout_s), `hover` (duration_s), `acoustic`
+Steps: `initialize` (target_mm, threshold_mm, timeout_s), `follow` (waypoints, speed_mm_s,
+timeout_s: `app.protocol.FollowArgs`), `hover` (duration_s), `acoustic`
 (duration_s, frequency_hz, amplitude_vpp, burst {cycles, rate_hz} or none), `set_coils` (any of
 field_mt, direction, f_down_hz, f_hover_hz, f_up_hz), `calibrate_hover` and `check_coils` (the
 rig measuring its own hover rate and coil constants: `app.calibration`), `wait` (duration_s),
@@ -37,6 +38,7 @@ from app.config import (
     Text,
     problems,
 )
+from app.protocol import FollowArgs
 
 MAX_PLANNED_STEPS = 10_000  # steps × repeats × sweep values
 DurationS = Annotated[float, Field(ge=0, le=86_400)]  # a step lasts a day at most
@@ -61,6 +63,12 @@ class InitializeStep(Step):
     target_mm: tuple[PositionMm, PositionMm, PositionMm]  # then the channel and the view
     threshold_mm: Annotated[float, Field(gt=0, le=10)] = 0.1
     timeout_s: TimeoutS = 60.0
+
+
+class FollowStep(FollowArgs, Step):
+    """A path of waypoints, as `POST /follow` takes it; reached at its end."""
+
+    action: Literal["follow"]
 
 
 class HoverStep(Step):
@@ -132,6 +140,7 @@ CALIBRATIONS = (CalibrateHoverStep, CheckCoilsStep)  # their results are recorde
 
 AnyStep = Annotated[
     InitializeStep
+    | FollowStep
     | HoverStep
     | AcousticStep
     | SetCoilsStep
@@ -184,9 +193,15 @@ class Campaign(BaseModel):
         return planned
 
     def targets_mm(self) -> list[tuple[float, float, float]]:
-        """Every target its INITIALIZE steps steer to, each once, as the steps are run."""
-        steps = (planned.step for planned in self.expanded())
-        found = (s.target_mm for s in steps if isinstance(s, InitializeStep))
+        """Every target its INITIALIZE steps steer to and every waypoint of its FOLLOW steps,
+        each once, as the steps are run."""
+        found: list[tuple[float, float, float]] = []
+        for planned in self.expanded():
+            step = planned.step
+            if isinstance(step, InitializeStep):
+                found.append(step.target_mm)
+            elif isinstance(step, FollowStep):
+                found.extend(w.position_mm for w in step.waypoints)
         return list(dict.fromkeys(found))
 
     def _with(self, step: Step, value: Any) -> Step:

@@ -1,9 +1,9 @@
 """The commands the engine takes, each applied at the next frame boundary.
 
-Transitions (`Initialize`, `Start`, `AcousticOn`, `AcousticOff`, `Stop`, `Reset`) go through the
-mode table (`app.loop.modes`); `EmergencyStop` latches a FAULT from any mode, as any fault does;
-`Configure` replaces settings after the limits have passed them; `Note` puts an event from
-outside the loop into the record.
+Transitions (`Initialize`, `Follow`, `Jog`, `Start`, `AcousticOn`, `AcousticOff`, `Stop`,
+`Reset`) go through the mode table (`app.loop.modes`); `EmergencyStop` latches a FAULT from any
+mode, as any fault does; `Configure` replaces settings after the limits have passed them; `Note`
+puts an event from outside the loop into the record.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from typing import Any
 from app.config import AcousticConfig, ControlConfig, DriveConfig, VisionConfig
 from app.loop.control import Reference
 from app.loop.modes import Transition
+from app.loop.path import Path
 
 
 @dataclass(frozen=True)
@@ -21,6 +22,25 @@ class Initialize:
     target: Reference
     threshold_mm: float | None = None  # default: the control settings' threshold
     timeout_s: float = 60.0
+
+
+@dataclass(frozen=True)
+class Follow:
+    """Steer along `path` (`app.loop.path`); START at its end, IDLE after `timeout_s`."""
+
+    path: Path
+    timeout_s: float = 600.0
+
+
+@dataclass(frozen=True)
+class Jog:
+    """The field turning at `rate_hz` (presets' sense) about an axis leaning `tilt_y_deg`
+    toward +y and `tilt_z_deg` toward +z, until the next jog; none within the dead-man's
+    time returns to START (`app.loop.jog`)."""
+
+    rate_hz: float
+    tilt_y_deg: float = 0.0
+    tilt_z_deg: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -83,6 +103,8 @@ class Note:
 
 Command = (
     Initialize
+    | Follow
+    | Jog
     | Start
     | AcousticOn
     | AcousticOff
@@ -95,6 +117,8 @@ Command = (
 )
 TRANSITION_OF: dict[type, Transition] = {
     Initialize: Transition.INITIALIZE,
+    Follow: Transition.FOLLOW,
+    Jog: Transition.JOG,
     Start: Transition.START,
     AcousticOn: Transition.ACOUSTIC_ON,
     AcousticOff: Transition.ACOUSTIC_OFF,

@@ -34,7 +34,9 @@ from app.loop.commands import (
     Configure,
     EmergencyStop,
     ExternalFault,
+    Follow,
     Initialize,
+    Jog,
     Note,
     Reset,
     Stop,
@@ -47,7 +49,9 @@ from app.loop.control import (
     steering_sign,
 )
 from app.loop.field import FieldCommand, FieldSynthesis, rotation_frequency_hz
+from app.loop.jog import DeadMan, check_jog_rate, jog_tilt
 from app.loop.modes import Mode, TransitionRefusedError, next_mode
+from app.loop.path import Path, PathFollower
 from app.loop.telemetry import Event, Message, Snapshot, Vector
 from app.loop.tracking import Tracker
 from app.loop.view_check import ViewCheck
@@ -58,7 +62,8 @@ from drivers.base import Frame, GeneratorSettings, InstrumentError
 
 log = logging.getLogger(__name__)
 MM = 1e-3
-STEERING_MODES = (Mode.INITIALIZE, Mode.START, Mode.ACOUSTIC)
+STEERING_MODES = (Mode.INITIALIZE, Mode.START, Mode.ACOUSTIC, Mode.FOLLOW, Mode.JOG)
+AXIAL_STEERING = (Mode.INITIALIZE, Mode.FOLLOW)  # the rate follows the axial error
 GRAB_TIMEOUT_S = 0.2  # a camera that stops is a fault well within the supervisor's patience
 _VISION_FLAGS = {  # why the vision gave no position, in a fault's words
     "views_disagree": "the two views disagree on x",
@@ -85,6 +90,9 @@ class Engine:
         self.frame = -1
         self.time_s = 0.0
         self._reference: Reference | None = None
+        self._follower: PathFollower | None = None  # FOLLOW's reference, as such
+        self._jog_field = FieldCommand()  # JOG's, from the operator's last command
+        self.dead_man = DeadMan()
         self._threshold_mm = config.control.threshold_mm
         self._deadline_s = math.inf
         self._initialized_at_s = 0.0
@@ -213,6 +221,9 @@ class Engine:
 
     def _control(self, seen: Estimate) -> Vector | None:
         self._watch_outputs()
+        if self.mode == Mode.JOG and self.dead_man.released():
+            released_ms = self.dead_man.release_s * 1e3
+            self._transition(Mode.START, f"jog released: no command for {released_ms:.0f} ms")
         if self.mode not in STEERING_MODES:
             return None
         position = seen.position_mm
@@ -226,6 +237,9 @@ class Engine:
             return None  # the last command holds
         self._last_seen_s = self.time_s
         self._acquiring = False
+        if self.mode == Mode.JOG:
+            self._set_field(self._jog_field)
+            return None
         if self._reference is None:  # START without a target: hold where it is
             self._reference = FixedTarget(position)
         target = self._reference.at(self.time_s)
@@ -233,7 +247,7 @@ class Engine:
         if self._superseded():
             return error  # the last command holds until the newest frame
         drive = self._config.drive
-        if self.mode == Mode.INITIALIZE:
+        if self.mode in AXIAL_STEERING:
             rate_hz = rotation_rate_hz(
                 error[0],
                 self._config.control.axial_gain_per_mm,
@@ -245,6 +259,8 @@ class Engine:
         self._set_field(self._drive_field(rate_hz, tilt_y, tilt_z))
         if self.mode == Mode.INITIALIZE:
             self._check_reached(error)
+        elif self.mode == Mode.FOLLOW and self._follower is not None:
+            self._follow(self._follower, error)
         return error
 
     def _superseded(self) -> bool:
@@ -270,6 +286,20 @@ class Engine:
             self._transition(Mode.START, "target reached", time_to_target_s=elapsed_s)
         elif self.time_s >= self._deadline_s:
             self._transition(Mode.IDLE, "initialize timed out")
+
+    def _follow(self, follower: PathFollower, error: Vector) -> None:
+        reached = follower.update(self.time_s, error)
+        if reached is not None:
+            self._event(
+                "waypoint_reached", waypoint=reached, waypoints=len(follower.path.waypoints)
+            )
+        if follower.finished:
+            last = follower.waypoint
+            elapsed_s = self.time_s - self._initialized_at_s
+            self._transition(Mode.START, "path followed", time_to_end_s=elapsed_s)
+            self._reference, self._threshold_mm = FixedTarget(last.position_mm), last.threshold_mm
+        elif self.time_s >= self._deadline_s:
+            self._transition(Mode.IDLE, "follow timed out")
 
     def _drive_field(
         self, rate_hz: float, tilt_y: float = 0.0, tilt_z: float = 0.0
@@ -347,6 +377,15 @@ class Engine:
             self._enter_fault(command.cause)
             return self.mode
         target = next_mode(self.mode, TRANSITION_OF[type(command)])
+        if isinstance(command, Jog):
+            check_jog_rate(self._config, command.rate_hz)
+            tilt = jog_tilt(self._config, command.tilt_y_deg, command.tilt_z_deg)
+            self._jog_field = self._drive_field(command.rate_hz, *tilt)
+            self.dead_man.press()
+            if self.mode == Mode.JOG:
+                return self.mode  # the same hand's next command: not a transition
+        if isinstance(command, Follow):
+            self._start_path(command.path, command.timeout_s)
         if isinstance(command, Initialize):
             check_target(self._config, command.target.at(self.time_s))
             threshold = command.threshold_mm
@@ -363,6 +402,22 @@ class Engine:
         reason = command.reason if isinstance(command, Stop) else type(command).__name__.lower()
         self._transition(target, reason)
         return self.mode
+
+    def _start_path(self, path: Path, timeout_s: float) -> None:
+        """Checked whole before anything moves; the path goes into the record."""
+        path.check(self._config)
+        follower = PathFollower(path, self._config.engine.reached_updates, self.time_s)
+        self._event("path", **path.as_json())
+        self._follower = self._reference = follower
+        self._deadline_s = self.time_s + timeout_s
+        self._initialized_at_s = self.time_s
+        self._steering.reset()
+
+    @property
+    def path(self) -> Path | None:
+        """The path FOLLOW steers along, while it does (for the rig's status)."""
+        follower = self._follower
+        return None if follower is None else follower.path
 
     def _configure(self, command: Configure) -> None:
         """Check every new setting against the limits first, and prove new vision settings on
@@ -412,6 +467,10 @@ class Engine:
     def _transition(self, target: Mode, reason: str, **detail: Any) -> None:
         previous = self.mode
         self.mode = target
+        if target != Mode.FOLLOW:
+            self._follower = None
+        if target == Mode.START and previous in (Mode.FOLLOW, Mode.JOG):
+            self._reference = None  # hover where it is (a finished path: at its end)
         if target == Mode.IDLE:
             self._reference = None
             self._safe_outputs()
@@ -490,9 +549,12 @@ class Engine:
         seen_truth = {}
         if self.rig.simulated_camera is not None:
             seen_truth = self.rig.simulated_camera.silhouette_centroids_mm(self.frame) or {}
-        target = threshold = None
+        target = threshold = progress = None
         if self._reference is not None and self.mode in STEERING_MODES:
             target, threshold = self._reference.at(self.time_s), self._threshold_mm
+        follower = self._follower
+        if follower is not None and self.mode == Mode.FOLLOW:
+            threshold, progress = follower.threshold_mm, follower.progress(self.time_s)
         snapshot = Snapshot(
             frame=self.frame,
             time_s=self.time_s,
@@ -509,6 +571,7 @@ class Engine:
             loop_latency_s=latency_s,
             coil_latency_s=self.rig.coils.update_latency_s,
             frames_behind=self.frames_behind,
+            path_progress=progress,
             truth_com_mm=truth_position,
             truth_axis=truth_axis,
             truth_silhouette_xy_mm=seen_truth.get("xy"),

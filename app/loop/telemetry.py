@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from app.loop.field import FieldCommand
 from app.loop.modes import Mode
+from app.loop.path import Progress
 from app.loop.vision import Estimate
 from drivers.base import CoilWaveform, GeneratorSettings
 
@@ -47,6 +48,7 @@ class Snapshot:
     coil_latency_s: float  # coil command written → at the outputs, at most (the coil output's)
     # newer frames waiting at the camera when this one was grabbed: > 0, not steered on
     frames_behind: int = 0
+    path_progress: Progress | None = None  # FOLLOW's: the waypoint steered to, how far along
     # simulation's truths: the twin's centre of mass, and the swimmer's axis (tail → head)
     truth_com_mm: Vector | None = None
     truth_axis: Vector | None = None

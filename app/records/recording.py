@@ -443,6 +443,8 @@ class Recorder:
             self.active = None
 
     def _on_event(self, event: Event) -> None:
+        if event.kind == "path" and self.active is None:
+            self._open("a path to follow")  # the path is the run's first event
         if event.kind == "mode":
             mode = event.detail.get("mode")
             if self.active is None and event.detail.get("reason") == "target reached":

@@ -23,7 +23,8 @@ from app.report.velocity import (
 )
 from simulators.twin.observables import path_radius_m
 
-STEERING = ("INITIALIZE", "START", "ACOUSTIC")
+STEERING = ("INITIALIZE", "START", "ACOUSTIC", "FOLLOW", "JOG")
+HOVERING = ("START", "ACOUSTIC")
 CONTEXT_S = (2.0, 30.0)  # before and after a window: as long as it, within these bounds
 # settled: the smoothed velocity within this fraction of Δv of the window's late velocity, or
 # within NOISE_BAND of the trace's own spread there, whichever is wider
@@ -80,9 +81,7 @@ def analyse(table: RunTable) -> dict[str, Any]:
     report["found_fraction_steering"] = (
         float(table.found[steering].mean()) if steering.any() else None
     )
-    report["helical_path_radius_mm"] = _path_radius(
-        table, steering & (table.mode != "INITIALIZE"), missing
-    )
+    report["helical_path_radius_mm"] = _path_radius(table, np.isin(table.mode, HOVERING), missing)
     report["position_error_rms_mm"] = _error_rms(table, steering, missing)
     config = table.config()
     if config is None:

@@ -81,6 +81,7 @@ def telemetry_message(s: Snapshot) -> dict[str, Any]:
         "loop_latency_ms": s.loop_latency_s * 1e3,
         "coil_latency_ms": s.coil_latency_s * 1e3,
         "frames_behind": s.frames_behind,
+        "path_progress": None if s.path_progress is None else s.path_progress.as_json(),
         "truth_com_mm": s.truth_com_mm,
         "truth_silhouette_mm": {"xy": s.truth_silhouette_xy_mm, "xz": s.truth_silhouette_xz_mm},
     }
@@ -132,6 +133,7 @@ class StatusReader:
                 "since_s": queue_.active_since_s,
             }
         active = service.recorder.active
+        path = service.engine.path
         return {
             "type": "status",
             "lock": lock,
@@ -139,6 +141,7 @@ class StatusReader:
             "campaign": campaign,
             "settings": self._settings,
             "read_only": service.read_only,
+            "path": None if path is None else path.as_json(),  # FOLLOW's, while it runs
         }
 
 

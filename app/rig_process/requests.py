@@ -26,13 +26,16 @@ from app.loop.commands import (
     AcousticOn,
     Command,
     Configure,
+    Follow,
     Initialize,
+    Jog,
     Reset,
     Start,
     Stop,
 )
 from app.loop.control import FixedTarget
 from app.loop.modes import TransitionRefusedError
+from app.loop.path import Path
 from app.loop.workspace import check_target
 from app.protocol import (
     ARGS,
@@ -43,8 +46,10 @@ from app.protocol import (
     ConfigureArgs,
     ErrorKind,
     EstopArgs,
+    FollowArgs,
     FramesArgs,
     InitializeArgs,
+    JogArgs,
     LearnSwimmerArgs,
     LockReleaseArgs,
     LockTakeArgs,
@@ -88,6 +93,8 @@ class Requests:
         self.publisher = publisher
         self._handlers: dict[Op, Callable[[Session, Any, Op, Any], None]] = {
             Op.INITIALIZE: self._initialize,
+            Op.FOLLOW: self._follow,
+            Op.JOG: self._jog,
             Op.START: self._transition,
             Op.ACOUSTIC_ON: self._transition,
             Op.ACOUSTIC_OFF: self._transition,
@@ -199,6 +206,18 @@ class Requests:
         self._no_campaign()
         self._writable()
         command = Initialize(FixedTarget(args.target_mm), args.threshold_mm, args.timeout_s)
+        self._engine(session, request_id, command)
+
+    def _follow(self, session: Session, request_id: Any, op: Op, args: FollowArgs) -> None:
+        """The whole path is checked by the engine before anything moves; a path opens a
+        recorded run (when none is open): refused when none can be."""
+        self._no_campaign()
+        self._writable()
+        self._engine(session, request_id, Follow(Path.from_json(args.model_dump()), args.timeout_s))
+
+    def _jog(self, session: Session, request_id: Any, op: Op, args: JogArgs) -> None:
+        self._no_campaign()
+        command = Jog(args.rate_hz, args.tilt_y_deg, args.tilt_z_deg)
         self._engine(session, request_id, command)
 
     def _transition(self, session: Session, request_id: Any, op: Op, _: None) -> None:

@@ -2,6 +2,7 @@
 socket and protocol as between processes), on the simulated rig in virtual time."""
 
 import json
+import math
 import re
 import struct
 import time
@@ -181,6 +182,67 @@ def test_a_campaign_over_http_runs_to_completion(client):
     assert bad.status_code == 422
 
 
+def test_a_path_is_followed_over_http_into_a_recorded_run_or_refused_whole(client):
+    path = {
+        "waypoints": [
+            {"position_mm": [8.0, 0.0, 0.0], "threshold_mm": 0.15},
+            {"position_mm": [8.6, 0.2, 0.0], "threshold_mm": 0.15, "dwell_s": 0.3},
+            {"position_mm": [9.2, 0.0, 0.2], "threshold_mm": 0.15},
+        ],
+        "speed_mm_s": 0.5,
+        "timeout_s": 60,
+    }
+    assert client.post("/api/v1/follow", json=path).status_code == 423  # steering is control
+    control = locked(client)
+    leaving = {"waypoints": [*path["waypoints"], {"position_mm": [9.0, 1.6, 0.0]}]}
+    refused = client.post("/api/v1/follow", json=leaving, headers=control)
+    assert refused.status_code == 422
+    assert "waypoint 4 of 4" in refused.json()["detail"]
+    state = client.get("/api/v1/state").json()
+    assert (state["mode"], state["path"], state["active_run"]) == ("IDLE", None, None)
+    assert client.post("/api/v1/follow", json=path, headers=control).json() == {"mode": "FOLLOW"}
+    following = wait_for(
+        lambda: (s := client.get("/api/v1/state").json())["path"] and s["active_run"] and s
+    )  # a path opens a run
+    points = [w["position_mm"] for w in path["waypoints"]]
+    assert [w["position_mm"] for w in following["path"]["waypoints"]] == points
+    legs_mm = math.dist(points[0], points[1]) + math.dist(points[1], points[2])
+    assert following["path"]["length_mm"] == pytest.approx(legs_mm)
+    run_id = following["active_run"]
+    wait_for(lambda: client.get("/api/v1/state").json()["mode"] == "START", timeout_s=60)
+    assert client.get("/api/v1/state").json()["path"] is None
+    client.post("/api/v1/stop", headers=control)
+    wait_for(lambda: client.get(f"/api/v1/runs/{run_id}").json()["status"] == "completed")
+    events = client.get(f"/api/v1/runs/{run_id}/files/events.jsonl").text.splitlines()
+    kinds = [json.loads(line)["kind"] for line in events]
+    assert kinds[0] == "path"
+    assert kinds.count("waypoint_reached") == 3
+
+
+def test_a_jog_lasts_while_it_is_resent_and_only_for_the_lock_holder(client):
+    jog = {"rate_hz": 3.0, "tilt_y_deg": 5.0, "tilt_z_deg": -2.0}
+    assert client.post("/api/v1/jog", json=jog).status_code == 423
+    control = locked(client)
+    assert client.post("/api/v1/start", headers=control).json() == {"mode": "START"}
+    wait_for(lambda: (client.get("/api/v1/state").json()["estimate"] or {}).get("found"))
+    too_far = client.post("/api/v1/jog", json=jog | {"tilt_y_deg": 12.0}, headers=control)
+    assert too_far.status_code == 422
+    assert "beyond the control's maximum" in too_far.json()["detail"]
+    for _ in range(10):  # 1 s of a key held: the panel resends every 100 ms
+        assert client.post("/api/v1/jog", json=jog, headers=control).json() == {"mode": "JOG"}
+        time.sleep(0.1)
+    assert client.get("/api/v1/state").json()["mode"] == "JOG"
+    with client.websocket_connect("/api/v1/ws/telemetry") as ws:
+        field = next(
+            m["field"] for m in (ws.receive_json() for _ in range(50)) if m["type"] == "telemetry"
+        )
+    assert math.degrees(math.atan(field["tilt_y"])) == pytest.approx(5.0)
+    assert math.degrees(math.atan(field["tilt_z"])) == pytest.approx(-2.0)
+    released = time.monotonic()  # the key let go: nothing more is sent
+    wait_for(lambda: client.get("/api/v1/state").json()["mode"] == "START")
+    assert time.monotonic() - released < 2.0
+
+
 def test_the_hover_calibration_over_http_proposes_records_and_waits_for_acceptance(client):
     request = {"rates_hz": [1.6, 2.0, 2.4], "settle_s": 0.3, "measure_s": 0.6}
     assert client.post("/api/v1/calibrate/hover", json=request).status_code == 423
@@ -347,7 +409,7 @@ def test_the_state_offers_exactly_the_transitions_of_the_mode_table(client):
     state = client.get("/api/v1/state").json()
     assert state["mode"] == "IDLE"
     from_table = {t.value for (m, t) in TRANSITIONS if m == Mode.IDLE}
-    assert set(state["allowed"]) == from_table == {"initialize", "start", "stop"}
+    assert set(state["allowed"]) == from_table == {"initialize", "follow", "jog", "start", "stop"}
     with client.websocket_connect("/api/v1/ws/telemetry") as ws:
         message = next(m for m in (ws.receive_json() for _ in range(5)) if m["type"] == "telemetry")
     assert set(message["allowed"]) == from_table

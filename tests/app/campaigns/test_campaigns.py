@@ -113,3 +113,26 @@ def test_cli_needs_sim(tmp_path):
     result = helixlab("campaign", "run", str(path))
     assert result.returncode == 2
     assert "--sim" in result.stderr
+
+
+def test_a_follow_step_steers_along_its_path_and_its_speed_can_be_swept():
+    path = [{"position_mm": [8.0, 0.0, 0.0]}, {"position_mm": [9.0, 0.0, 0.2]}]
+    campaign = Campaign.model_validate(
+        {
+            "steps": [{"action": "follow", "waypoints": path, "timeout_s": 30}, {"action": "stop"}],
+            "sweep": {"parameter": "speed_mm_s", "values": [0.25, 0.5]},
+        }
+    )
+    assert campaign.targets_mm() == [(8.0, 0.0, 0.0), (9.0, 0.0, 0.2)]  # checked when queued
+    with assemble(RigConfig()) as rig:
+        results = CampaignRunner(Engine(rig)).run(campaign)
+    slow, _, fast, _ = results
+    assert (slow.outcome, fast.outcome) == ("reached", "reached")
+    assert slow.final_error_mm <= 0.1 * 3**0.5
+    leg_mm = (1.0**2 + 0.2**2) ** 0.5
+    assert slow.duration_s > leg_mm / 0.25  # the reference took its time along the leg
+    assert fast.duration_s > leg_mm / 0.5  # (and back to the first waypoint before it)
+    waypoint = {"position_mm": [8, 0, 0], "dwell_s": -1}
+    bad = {"steps": [{"action": "follow", "waypoints": [waypoint]}]}
+    with pytest.raises(ValueError, match="dwell_s"):
+        Campaign.model_validate(bad)
