@@ -58,6 +58,7 @@ class RigHost:
     def _welcome(self, client: str) -> dict[str, Any]:
         engine = self.service.engine
         last = engine.last
+        telemetry = None if last is None else telemetry_message(last, self.service.live.latest)
         return {
             "type": "welcome",
             "protocol": PROTOCOL_VERSION,
@@ -68,7 +69,7 @@ class RigHost:
                 "fault": engine.fault,
                 "frame": engine.frame,
                 "time_s": engine.time_s,
-                "telemetry": None if last is None else telemetry_message(last),
+                "telemetry": telemetry,
             },
             "ring": {"slots": self.ring.slots, "height": self.ring.height, "width": self.ring.width}
             if client == "api"

@@ -47,8 +47,9 @@ def estimate_json(snapshot: Snapshot) -> dict[str, Any] | None:
     }
 
 
-def telemetry_message(s: Snapshot) -> dict[str, Any]:
-    """A snapshot as the API's `/ws/telemetry` sends it."""
+def telemetry_message(s: Snapshot, live: dict[str, Any] | None = None) -> dict[str, Any]:
+    """A snapshot as the API's `/ws/telemetry` sends it, with the last second's live numbers
+    (`app.rig_process.live_numbers`: {} outside START and ACOUSTIC)."""
     f = s.field_command
     transducer = None
     if s.transducer is not None:
@@ -82,6 +83,7 @@ def telemetry_message(s: Snapshot) -> dict[str, Any]:
         "coil_latency_ms": s.coil_latency_s * 1e3,
         "frames_behind": s.frames_behind,
         "path_progress": None if s.path_progress is None else s.path_progress.as_json(),
+        "live": live or {},
         "truth_com_mm": s.truth_com_mm,
         "truth_silhouette_mm": {"xy": s.truth_silhouette_xy_mm, "xz": s.truth_silhouette_xz_mm},
     }
@@ -232,7 +234,7 @@ class Publisher:
         now_s = time.monotonic()
         due = [session for session in sessions if session.telemetry.due(now_s)]
         if due:
-            telemetry = encode(telemetry_message(snapshot))
+            telemetry = encode(telemetry_message(snapshot, self._service.live.latest))
             for session in due:
                 session.offer(telemetry, replaceable=True)
         self._frame(snapshot, sessions, now_s)

@@ -1,5 +1,6 @@
 """The running rig: the engine in its own thread (it owns the instruments), the recorder, the
-catalog's writes, the campaign queue, the operator lock and the supervisor's heartbeat.
+catalog's writes, the campaign queue, the operator lock, the live numbers and the supervisor's
+heartbeat.
 
 Start-up: the catalog marks runs and campaigns a crash left open as interrupted (on a full
 disk nothing is written: the service is read-only), the rig is assembled (outputs zero and
@@ -27,6 +28,7 @@ from app.records.recording import Recorder, VideoSettings, run_header
 from app.records.recovery import recover_runs
 from app.rig import Rig, assemble
 from app.rig_process.campaign_queue import CampaignQueue
+from app.rig_process.live_numbers import LiveNumbers
 from app.rig_process.lock import OperatorLock
 from app.supervisor.heartbeat import HeartbeatLimit, HeartbeatSender
 
@@ -65,6 +67,7 @@ class RigService:
                 on_failure=self._recording_failed,
             )
             self.engine.subscribe(self.recorder)
+            self.live = LiveNumbers(self.engine)
             self.lock = OperatorLock()
             self.campaigns = CampaignQueue(self.catalog, self.engine, self.recorder)
             self.heartbeat_limit = HeartbeatLimit.of(
@@ -152,6 +155,7 @@ class RigService:
         """Campaigns stopped, the engine stopped with outputs off, the run closed; each wait
         bounded, so a stop signal ends the process within seconds whatever hangs."""
         self.campaigns.stop(timeout_s)
+        self.live.close()
         self.engine.shutdown()
         self._thread.join(timeout=timeout_s)
         if self._thread.is_alive():

@@ -243,6 +243,24 @@ def test_a_jog_lasts_while_it_is_resent_and_only_for_the_lock_holder(client):
     assert time.monotonic() - released < 2.0
 
 
+def test_the_telemetry_carries_the_live_numbers_while_hovering(client):
+    control = locked(client)
+    with client.websocket_connect("/api/v1/ws/telemetry") as ws:
+        first = next(m for m in (ws.receive_json() for _ in range(50)) if m["type"] == "telemetry")
+        assert first["live"] == {}  # IDLE: nothing to say
+        client.post("/api/v1/start", headers=control)
+        live = {}
+        for _ in range(5_000):  # at most a few seconds: once a second, the rig runs ahead
+            message = ws.receive_json()
+            live = message.get("live") or {}
+            if (live.get("velocity") or {}).get("mean_mm_s") is not None:
+                break
+    assert live["mode"] == "START"
+    assert abs(live["velocity"]["mean_mm_s"]) < 0.1  # holding where it is
+    assert live["velocity"]["ci95_mm_s"] > 0
+    assert live["acoustic"] is None
+
+
 def test_the_hover_calibration_over_http_proposes_records_and_waits_for_acceptance(client):
     request = {"rates_hz": [1.6, 2.0, 2.4], "settle_s": 0.3, "measure_s": 0.6}
     assert client.post("/api/v1/calibrate/hover", json=request).status_code == 423
