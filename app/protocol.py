@@ -68,6 +68,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.config import AcousticConfig, ControlConfig, DriveConfig, PositionMm, VisionConfig
+from app.limits import LimitViolationError
 
 PROTOCOL_VERSION = 1
 MAX_MESSAGE_BYTES = 16 * 2**20  # a campaign of 10 000 steps is a few MB
@@ -261,6 +262,12 @@ class RigError(Exception):
 
     def as_json(self) -> dict[str, Any]:
         return {"kind": self.kind.value, "message": self.message, "detail": self.detail}
+
+    @classmethod
+    def beyond(cls, error: LimitViolationError, where: str = "") -> RigError:
+        """A limit's refusal, with what it measured (`where`: what was being tried)."""
+        detail = {"limit": error.limit, "value": error.value, "maximum": error.maximum}
+        return cls(ErrorKind.LIMIT, f"{where}{error}", detail | {"unit": error.unit})
 
     @classmethod
     def of(cls, error: dict[str, Any]) -> RigError:

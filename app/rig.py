@@ -133,6 +133,8 @@ def acoustic_chain(config: RigConfig) -> AcousticChain:
         rf_max_output_vpp=config.rf_amplifier.max_output_vpp,
         pressure_pa_per_v=config.transducer.pressure_kpa_per_v * 1e3,
         wave=config.transducer.wave,
+        centre_hz=config.transducer.spec.centre_frequency_hz,
+        band_hz=config.transducer.spec.band_hz,
     )
 
 

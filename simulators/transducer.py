@@ -2,9 +2,12 @@
 
 Generator → RF power amplifier (fixed gain in dB, 50 Ω input, saturating at a maximum output)
 → immersed transducer (pressure per volt, from the hydrophone calibration: 162.5 and 650 kPa
-at 50 and 200 V, 3.25 kPa/V) → the twin's `AcousticField`. Only a sine drives the transducer
-as modelled; triggered bursts count when triggered internally (`TRIG:SOUR IMM`), at the
-generator's burst period. Bursts that wait for external or bus triggers, gated bursts and other
+at 50 and 200 V, 3.25 kPa/V, at its centre frequency) → the twin's `AcousticField`. Off its
+centre the transducer's pressure per volt falls, to half (−6 dB) at its band's edges: a
+Gaussian in frequency on each side (the shape of a broadband immersion transducer's response,
+scaled to its datasheet band; no band given, the response is flat). Only a sine drives the
+transducer as modelled; triggered bursts count when triggered internally (`TRIG:SOUR IMM`), at
+the generator's burst period. Bursts that wait for external or bus triggers, gated bursts and other
 waveforms are not modelled and leave the channel silent.
 """
 
@@ -24,6 +27,18 @@ class AcousticChain:
     rf_max_output_vpp: float = 400.0
     pressure_pa_per_v: float = 3.25e3
     wave: Wave = "standing"
+    centre_hz: float | None = None
+    band_hz: tuple[float, float] | None = None  # where the response is half the centre's
+
+    def response(self, frequency_hz: float) -> float:
+        """Pressure per volt at `frequency_hz` over that at the centre."""
+        if self.centre_hz is None or self.band_hz is None:
+            return 1.0
+        low, high = self.band_hz
+        half_width_hz = (
+            self.centre_hz - low if frequency_hz < self.centre_hz else high - self.centre_hz
+        )
+        return math.exp(-math.log(2.0) * ((frequency_hz - self.centre_hz) / half_width_hz) ** 2)
 
     def transducer_vpp(self, output: GeneratorOutput) -> float:
         return self._amplified(output.vpp_into(self.rf_input_ohm))
@@ -37,7 +52,9 @@ class AcousticChain:
         counted as the time-averaged force counts it)."""
         return AcousticField(
             frequency_hz=frequency_hz,
-            pressure_amplitude_pa=self.pressure_pa_per_v * self._amplified(input_vpp),
+            pressure_amplitude_pa=self.pressure_pa_per_v
+            * self.response(frequency_hz)
+            * self._amplified(input_vpp),
             wave=self.wave,
             burst=burst,
         )

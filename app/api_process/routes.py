@@ -31,6 +31,7 @@ from app.api_process.context import Api
 from app.api_process.intake import queued
 from app.api_process.schemas import (
     AcousticPreview,
+    CalibrateAcousticRequest,
     CalibrateHoverRequest,
     CallerReply,
     CampaignListed,
@@ -58,9 +59,10 @@ from app.api_process.schemas import (
     VideoReply,
     ViewReply,
 )
-from app.campaigns.spec import CalibrateHoverStep, Campaign, InitializeStep
+from app.calibration.acoustic_scan import default_frequencies_hz
+from app.campaigns.spec import CalibrateHoverStep, Campaign, InitializeStep, ScanAcousticStep
 from app.config import AcousticConfig, ControlConfig, DriveConfig, VisionConfig
-from app.limits import GeneratorLimits, generator_settings
+from app.limits import GeneratorLimits, LimitViolationError, generator_settings
 from app.loop.modes import Mode, allowed
 from app.protocol import ErrorKind, Op, RigError
 from app.records.catalog import Catalog
@@ -592,18 +594,54 @@ async def calibrate_hover(
     several rates and fits v(f). Its result (`GET /campaigns/{id}`) proposes f_hover_hz,
     f_down_hz and f_up_hz; the presets stay as they are until `PUT /settings/coils` accepts
     them. The rig is stopped at the end, as after any campaign."""
-    target = body.target_mm
-    if target is None:
+    measure = CalibrateHoverStep.model_validate(body.model_dump(exclude={"target_mm"}))
+    campaign = Campaign(name="calibrate hover", steps=[_hold(api, body.target_mm), measure])
+    return await _queue(api, queued(campaign), request)
+
+
+@router.post(
+    "/calibrate/acoustic",
+    status_code=status.HTTP_201_CREATED,
+    responses={409: {}, 422: {}, 507: {}},
+)
+async def calibrate_acoustic(
+    body: CalibrateAcousticRequest, request: Request, api: ApiDep, _: Controller
+) -> CampaignSubmitted:
+    """Queue the transducer's frequency scan: a campaign that brings the swimmer to `target_mm`
+    (default: where it is seen now), which opens a recorded run, then at each carrier
+    frequency (default: the transducer's band in 0.5 MHz steps) measures the axial velocity
+    with the transducer off and on at one drive. Its result (`GET /campaigns/{id}`) proposes
+    the frequency of the largest push with its Δv, interval, and the frequencies it cannot be
+    told from; the acoustic settings stay as they are until `PUT /settings/acoustic` accepts
+    it. A frequency beyond a limit (the mean power grows with a burst's duty as the frequency
+    falls) refuses the whole scan (422) before anything moves."""
+    limits = GeneratorLimits(**api.link.rig["generator_limits"])
+    current = AcousticConfig.model_validate(api.link.status.get("settings", {}).get("acoustic", {}))
+    amplitude_vpp = body.amplitude_vpp or current.amplitude_vpp
+    for frequency_hz in body.frequencies_hz or default_frequencies_hz(limits.transducer_band_hz):
+        trial = current.model_copy(
+            update={"frequency_hz": frequency_hz, "amplitude_vpp": amplitude_vpp}
+        )
+        try:
+            limits.check(generator_settings(trial))
+        except LimitViolationError as error:
+            raise refusal(RigError.beyond(error, f"at {frequency_hz:g} Hz: ")) from None
+    measure = ScanAcousticStep.model_validate(body.model_dump(exclude={"target_mm"}))
+    campaign = Campaign(name="scan acoustic", steps=[_hold(api, body.target_mm), measure])
+    return await _queue(api, queued(campaign), request)
+
+
+def _hold(api: Api, target_mm: tuple[float, float, float] | None) -> InitializeStep:
+    """A calibration's first step: to `target_mm`, or where the swimmer is seen now (409 when
+    it is not in view)."""
+    if target_mm is None:
         seen = (api.link.engine.telemetry or {}).get("estimate") or {}
         x, y, z = seen.get("x_mm"), seen.get("y_mm"), seen.get("z_mm")
         if x is not None and y is not None and z is not None:
-            target = (x, y, z)
-    if target is None:
+            target_mm = (x, y, z)
+    if target_mm is None:
         raise HTTPException(
             status.HTTP_409_CONFLICT,
             "the swimmer is not in view: bring it into view or give target_mm",
         )
-    hold = InitializeStep(action="initialize", target_mm=target)
-    measure = CalibrateHoverStep.model_validate(body.model_dump(exclude={"target_mm"}))
-    campaign = Campaign(name="calibrate hover", steps=[hold, measure])
-    return await _queue(api, queued(campaign), request)
+    return InitializeStep(action="initialize", target_mm=target_mm)

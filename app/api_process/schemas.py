@@ -7,7 +7,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, Field
 
 from app.campaigns.bounds import MAX_TEXT_CHARS
-from app.campaigns.spec import CalibrateHoverStep
+from app.campaigns.spec import CalibrateHoverStep, ScanAcousticStep
 from app.config import PositionMm, VisionConfig
 from app.protocol import FollowArgs, InitializeArgs, JogArgs, LearnSwimmerArgs
 
@@ -39,6 +39,14 @@ class CalibrateHoverRequest(CalibrateHoverStep):
     """The `calibrate_hover` step's fields, and where to hold the swimmer while it runs."""
 
     action: Literal["calibrate_hover"] = "calibrate_hover"
+    # None: where the swimmer is seen now; also checked against the channel and the view
+    target_mm: tuple[PositionMm, PositionMm, PositionMm] | None = None
+
+
+class CalibrateAcousticRequest(ScanAcousticStep):
+    """The `scan_acoustic` step's fields, and where to hold the swimmer while it runs."""
+
+    action: Literal["scan_acoustic"] = "scan_acoustic"
     # None: where the swimmer is seen now; also checked against the channel and the view
     target_mm: tuple[PositionMm, PositionMm, PositionMm] | None = None
 

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
+from app.calibration.acoustic_scan import best_frequency, default_frequencies_hz
 from app.calibration.hover import hover_fit
 from app.calibration.step_out import StepOutSearch, coil_check, step_out_rate_hz
 from app.campaigns.links import EngineLink, SteppedEngine
@@ -31,6 +32,7 @@ from app.campaigns.spec import (
     FollowStep,
     HoverStep,
     InitializeStep,
+    ScanAcousticStep,
     SetCoilsStep,
     Step,
     WaitStep,
@@ -39,6 +41,7 @@ from app.config import (
     AcousticConfig,
     DriveConfig,
 )
+from app.limits import generator_settings
 from app.loop.commands import (
     AcousticOff,
     AcousticOn,
@@ -56,6 +59,7 @@ from app.loop.field import Direction, propels_up
 from app.loop.modes import Mode, TransitionRefusedError
 from app.loop.path import Path
 from app.loop.telemetry import Snapshot
+from app.report.velocity import Velocity, window_velocity
 from app.rig import rotational_mobility_rad_s_n_m
 from drivers.base import InstrumentError
 
@@ -191,6 +195,8 @@ class CampaignRunner:
             return self._calibrate_hover(step, snapshots, detail)
         if isinstance(step, CheckCoilsStep):
             return self._check_coils(step, snapshots, detail)
+        if isinstance(step, ScanAcousticStep):
+            return self._scan_acoustic(step, snapshots, detail)
         if isinstance(step, WaitStep):
             return self._for(step.duration_s, snapshots)
         self._command(Stop())
@@ -270,6 +276,75 @@ class CampaignRunner:
         finally:
             self._restore(drive, detail)
         return "done"
+
+    def _scan_acoustic(
+        self, step: ScanAcousticStep, snapshots: list[Snapshot], detail: dict[str, Any]
+    ) -> str:
+        config = self.engine.config
+        original = config.acoustic
+        frequencies = step.frequencies_hz or default_frequencies_hz(config.transducer.spec.band_hz)
+        amplitude_vpp = step.amplitude_vpp or original.amplitude_vpp
+        trials = []
+        for frequency_hz in frequencies:  # every one checked before anything moves
+            try:
+                trial = AcousticConfig.model_validate(
+                    original.model_dump() | {"frequency_hz": frequency_hz,
+                                             "amplitude_vpp": amplitude_vpp}
+                )  # fmt: skip
+                self.engine.rig.generator.limits.check(generator_settings(trial))
+            except ValueError as error:  # a ValidationError too
+                raise _RefusedError(f"scan_acoustic at {frequency_hz:g} Hz: {error}") from error
+            trials.append(trial)
+        self._hovering()
+        home = self._position_mm()
+        points: list[dict[str, Any]] = []
+        detail.update(amplitude_vpp=amplitude_vpp, points=points)
+        try:
+            for trial in trials:
+                self._command(Configure(acoustic=trial))
+                outcome, before = self._window(step, snapshots)
+                if outcome == "done":
+                    self._command(AcousticOn())
+                    outcome, during = self._window(step, snapshots)
+                    self._command(AcousticOff())
+                if outcome != "done":
+                    return outcome
+                points.append(_scan_point(trial.frequency_hz, before, during))
+                here = self._position_mm()
+                if (
+                    home is not None
+                    and here is not None
+                    and abs(here[0] - home[0]) > step.recentre_mm
+                ):
+                    outcome = self._recentre(config.drive, home, snapshots)
+                    if outcome != "reached":
+                        return outcome
+        finally:
+            if self.engine.mode == Mode.ACOUSTIC:
+                self._command(AcousticOff())
+            try:
+                self._command(Configure(acoustic=original))
+            except _RefusedError as error:
+                detail["settings_not_restored"] = str(error)
+        try:
+            detail["proposal"] = best_frequency(points)
+        except ValueError as error:
+            detail["reason"] = str(error)
+            return "failed"
+        return "done"
+
+    def _window(
+        self, step: ScanAcousticStep, snapshots: list[Snapshot]
+    ) -> tuple[str, Velocity | str]:
+        """The mode in force for `settle_s`, then the axial velocity over `measure_s` with the
+        report's estimator (a reason instead where it cannot say)."""
+        measured: list[Snapshot] = []
+        for duration_s, kept in ((step.settle_s, []), (step.measure_s, measured)):
+            outcome = self._for(duration_s, kept)
+            snapshots += kept
+            if outcome != "done":
+                return outcome, "not measured"
+        return "done", _window_velocity(measured)
 
     def _velocity(
         self,
@@ -361,6 +436,31 @@ def campaign_status(results: list[StepResult], aborted: bool = False) -> str:
     if aborted:
         return "aborted"
     return "completed" if all(r.outcome in ("reached", "done") for r in results) else "failed"
+
+
+def _window_velocity(snapshots: list[Snapshot]) -> Velocity | str:
+    time_s = np.array([s.time_s for s in snapshots])
+    x_mm = np.array(
+        [np.nan if s.estimate is None or s.estimate.x_mm is None else s.estimate.x_mm
+         for s in snapshots]
+    )  # fmt: skip
+    rates = [abs(s.field_command.frequency_hz) for s in snapshots]
+    return window_velocity(time_s, x_mm, float(np.median(rates)) if rates else 0.0)
+
+
+def _scan_point(
+    frequency_hz: float, before: Velocity | str, during: Velocity | str
+) -> dict[str, Any]:
+    point: dict[str, Any] = {"frequency_hz": frequency_hz, "delta_v_mm_s": None,
+                             "delta_v_ci95_mm_s": None}  # fmt: skip
+    for name, value in (("before", before), ("during", during)):
+        point[f"{name}_mm_s"] = value.mean_mm_s if isinstance(value, Velocity) else None
+        if not isinstance(value, Velocity):
+            point["why_not"] = f"velocity {name}: {value}"
+    if isinstance(before, Velocity) and isinstance(during, Velocity):
+        point["delta_v_mm_s"] = during.mean_mm_s - before.mean_mm_s
+        point["delta_v_ci95_mm_s"] = math.hypot(during.ci95_mm_s, before.ci95_mm_s)
+    return point
 
 
 def _axial_velocity_mm_s(snapshots: list[Snapshot]) -> float | None:

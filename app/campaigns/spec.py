@@ -4,8 +4,9 @@ a file (JSON or TOML, the same fields) or a request's body.
 Steps: `initialize` (target_mm, threshold_mm, timeout_s), `follow` (waypoints, speed_mm_s,
 timeout_s: `app.protocol.FollowArgs`), `hover` (duration_s), `acoustic`
 (duration_s, frequency_hz, amplitude_vpp, burst {cycles, rate_hz} or none), `set_coils` (any of
-field_mt, direction, f_down_hz, f_hover_hz, f_up_hz), `calibrate_hover` and `check_coils` (the
-rig measuring its own hover rate and coil constants: `app.calibration`), `wait` (duration_s),
+field_mt, direction, f_down_hz, f_hover_hz, f_up_hz), `calibrate_hover`, `check_coils` and
+`scan_acoustic` (the rig measuring its own hover rate, coil constants and the transducer's best
+carrier frequency: `app.calibration`), `wait` (duration_s),
 `stop`. A sweep names one step field and its values: the steps run once per value (`repeats`
 times each), with that field replaced in every step that has it.
 """
@@ -127,6 +128,24 @@ class CheckCoilsStep(Step):
     recentre_mm: Annotated[float, Field(gt=0, le=100)] = 2.5
 
 
+class ScanAcousticStep(Step):
+    """Hold the swimmer in START and at each carrier frequency measure the axial velocity for
+    `measure_s` with the transducer off, then on, each after `settle_s`: Δv per frequency, at
+    one drive (the acoustic settings' burst). Every frequency's setting is checked against the
+    limits before anything moves (a burst's duty, cycles × rate / f, and with it the mean
+    power grow as the frequency falls). The swimmer is brought back to where it started when it
+    has drifted `recentre_mm`. Proposes the frequency of the largest push; the acoustic
+    settings in force are put back."""
+
+    action: Literal["scan_acoustic"]
+    # []: the transducer's band in 0.5 MHz steps (2.0–5.0 MHz for the V384)
+    frequencies_hz: list[CarrierHz] = Field(default_factory=list, max_length=40)
+    amplitude_vpp: GeneratorVpp | None = None  # None: the acoustic settings'
+    settle_s: DurationS = 1.0
+    measure_s: DurationS = 3.0
+    recentre_mm: Annotated[float, Field(gt=0, le=100)] = 1.0
+
+
 class WaitStep(Step):
     action: Literal["wait"]
     duration_s: DurationS
@@ -136,7 +155,11 @@ class StopStep(Step):
     action: Literal["stop"]
 
 
-CALIBRATIONS = (CalibrateHoverStep, CheckCoilsStep)  # their results are recorded as events
+CALIBRATIONS = (
+    CalibrateHoverStep,
+    CheckCoilsStep,
+    ScanAcousticStep,
+)  # their results are recorded as events
 
 AnyStep = Annotated[
     InitializeStep
@@ -146,6 +169,7 @@ AnyStep = Annotated[
     | SetCoilsStep
     | CalibrateHoverStep
     | CheckCoilsStep
+    | ScanAcousticStep
     | WaitStep
     | StopStep,
     Field(discriminator="action"),

@@ -77,8 +77,7 @@ def engine_error(error: BaseException) -> RigError:
     if isinstance(error, TransitionRefusedError):
         return RigError(ErrorKind.REFUSED, str(error), {"mode": error.mode.value})
     if isinstance(error, LimitViolationError):
-        detail = {"limit": error.limit, "value": error.value, "maximum": error.maximum}
-        return RigError(ErrorKind.LIMIT, str(error), detail | {"unit": error.unit})
+        return RigError.beyond(error)
     if isinstance(error, ValueError):
         return RigError(ErrorKind.INVALID, str(error))
     if isinstance(error, InstrumentError):

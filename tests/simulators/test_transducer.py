@@ -49,3 +49,14 @@ def test_the_amplifier_saturates():
 )
 def test_what_the_model_does_not_drive_is_silence(commands):
     assert CHAIN.field(generator(*commands).output) is None
+
+
+def test_the_v384s_response_peaks_at_its_centre_and_is_half_at_its_bands_edges():
+    banded = AcousticChain(pressure_pa_per_v=3.25e3, centre_hz=3.5e6, band_hz=(2.0e6, 5.0e6))
+    at = {f: banded.field_at(0.1, f, None).pressure_amplitude_pa for f in (2e6, 3.5e6, 5e6)}
+    assert at[3.5e6] == pytest.approx(3.25e3 * 0.1 * 10 ** (55 / 20))  # the hydrophone's
+    assert at[2e6] == pytest.approx(0.5 * at[3.5e6])  # −6 dB
+    assert at[5e6] == pytest.approx(0.5 * at[3.5e6])
+    scan = [banded.response(f) for f in (2.5e6, 3.0e6, 3.4e6, 3.5e6, 3.6e6, 4.0e6, 4.5e6)]
+    assert max(scan) == scan[3] == 1.0
+    assert CHAIN.response(2e6) == 1.0  # no band given: flat

@@ -295,6 +295,29 @@ def test_the_hover_calibration_over_http_proposes_records_and_waits_for_acceptan
     assert applied.json()["f_hover_hz"] == proposal["f_hover_hz"]
 
 
+def test_the_frequency_scan_over_http_is_refused_whole_beyond_a_limit_or_queued(client):
+    scan = {"frequencies_hz": [3.5e6, 2.0e6], "amplitude_vpp": 0.14, "target_mm": [9.0, 0, 0]}
+    assert client.post("/api/v1/calibrate/acoustic", json=scan).status_code == 423
+    locked(client)
+    refused = client.post("/api/v1/calibrate/acoustic", json=scan)
+    assert refused.status_code == 422  # 5 cycles at 5 kHz of 2 MHz: 194 mW > 125 mW
+    assert refused.json()["detail"]["limit"] == "transducer mean power"
+    assert refused.json()["detail"]["message"].startswith("at 2e+06 Hz: ")
+    assert client.get("/api/v1/state").json()["active_campaign"] is None  # nothing queued
+    scan |= {"amplitude_vpp": 0.1, "settle_s": 0.3, "measure_s": 2.0}
+    submitted = client.post("/api/v1/calibrate/acoustic", json=scan)
+    assert submitted.status_code == 201, submitted.text
+    url = f"/api/v1/campaigns/{submitted.json()['id']}"
+    done = wait_for(lambda: (c := client.get(url).json())["status"] not in ACTIVE and c)
+    hold, measured = done["results"]
+    assert (hold["action"], measured["action"]) == ("initialize", "scan_acoustic")
+    points = measured["detail"]["points"]
+    assert [p["frequency_hz"] for p in points] == [3.5e6, 2.0e6]
+    # the default rig's standing wave pushes little: a proposal, or why there is none
+    assert "proposal" in measured["detail"] or measured["detail"]["reason"]
+    assert client.get("/api/v1/settings/acoustic").json()["frequency_hz"] == 3.5e6  # proposed
+
+
 def test_a_runs_report_is_made_once_it_has_ended_and_kept(client):
     locked(client)
     campaign = {
