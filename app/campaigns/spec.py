@@ -142,7 +142,8 @@ class ScanAcousticStep(Step):
     frequencies_hz: list[CarrierHz] = Field(default_factory=list, max_length=40)
     amplitude_vpp: GeneratorVpp | None = None  # None: the acoustic settings'
     settle_s: DurationS = 1.0
-    measure_s: DurationS = 3.0
+    # four blocks of whole turns (at least 0.5 s each) and a frame: the estimator's least
+    measure_s: Annotated[float, Field(ge=2.5, le=3_600)] = 3.0
     recentre_mm: Annotated[float, Field(gt=0, le=100)] = 1.0
 
 

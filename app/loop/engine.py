@@ -469,8 +469,10 @@ class Engine:
         self.mode = target
         if target != Mode.FOLLOW:
             self._follower = None
-        if target == Mode.START and previous in (Mode.FOLLOW, Mode.JOG):
-            self._reference = None  # hover where it is (a finished path: at its end)
+        if target == Mode.JOG or (target == Mode.START and previous in (Mode.FOLLOW, Mode.JOG)):
+            self._reference = (
+                None  # no target by hand; then hover where it is (a path's end: there)
+            )
         if target == Mode.IDLE:
             self._reference = None
             self._safe_outputs()

@@ -115,6 +115,7 @@ def test_a_jog_tilts_the_axis_and_the_swimmer_goes_that_way_until_the_commands_s
             engine.submit(Jog(drive.f_up_hz, tilt_y_deg=8.0, tilt_z_deg=0.0))
             snapshot = engine.step()
             assert snapshot.mode == Mode.JOG
+            assert snapshot.target_mm is None  # by hand: no target shown
         axis = snapshot.field_command.axis
         assert math.degrees(math.atan2(axis[1], axis[0])) == pytest.approx(8.0)
         moved = np.subtract(engine.last.truth_com_mm, start)

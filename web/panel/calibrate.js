@@ -1,6 +1,9 @@
-// The hover rate measured on the rig (POST /calibrate/hover): the swimmer held where it is, its
-// axial velocity at several rates, the fitted v(f), and the proposed presets, which the operator
-// accepts into the coil settings (PUT /settings/coils) or discards. Nothing changes until then.
+// Calibrations the rig runs as campaigns, each followed by polling its campaign until it
+// proposes, and nothing changes until the operator accepts:
+// - the hover rate (POST /calibrate/hover): the swimmer held where it is, its axial velocity at
+//   several rates, the fitted v(f), the proposed presets (into PUT /settings/coils);
+// - the transducer's best frequency (POST /calibrate/acoustic): Δv at each carrier frequency,
+//   the frequency of the largest push (into PUT /settings/acoustic).
 import { useEffect, useState } from "preact/hooks";
 
 import { call } from "./api.js";
@@ -35,7 +38,7 @@ function Request({ can }) {
   </form>`;
 }
 
-function Proposal({ step, can, onDone }) {
+function HoverProposal({ step, can, onDone }) {
   const [presets, setPresets] = useState(null);
   useEffect(() => {
     call("GET", "/settings/coils").then(setPresets, (error) => notify(error.message));
@@ -64,10 +67,11 @@ function Proposal({ step, can, onDone }) {
   </div>`;
 }
 
-/** The calibration in progress (or just finished), followed by polling its campaign. */
-function Progress({ id, can }) {
+/** A calibration in progress (or just finished), followed by polling its campaign; `name`
+ * is its testid's stem, `storeKey` where its campaign's id is kept. */
+function Progress({ id, can, action, name, storeKey, Proposal }) {
   const [record, setRecord] = useState(null);
-  const done = () => store.set({ calibration: null });
+  const done = () => store.set({ [storeKey]: null });
   useEffect(() => {
     let timer;
     const load = async () => {
@@ -86,14 +90,14 @@ function Progress({ id, can }) {
   }, [id]);
   if (!record) return html`<p>queued…</p>`;
   if (!FINISHED.includes(record.status)) {
-    return html`<p data-testid="calibrate-hover-progress" role="status">${record.status}:
+    return html`<p data-testid=${`${name}-progress`} role="status">${record.status}:
       <progress max=${record.steps} value=${record.step}></progress> ${record.action || "waiting"},
       ${duration(record.elapsed_s)}</p>`;
   }
-  const step = record.results.find((r) => r.action === "calibrate_hover");
+  const step = record.results.find((r) => r.action === action);
   if (!step || step.outcome !== "done") {
     const why = step ? step.detail.reason || step.outcome : `the campaign ${record.status}`;
-    return html`<div><p class="error" data-testid="calibrate-hover-failed" role="alert">no proposal: ${why}</p>
+    return html`<div><p class="error" data-testid=${`${name}-failed`} role="alert">no proposal: ${why}</p>
       <button onClick=${done}>Dismiss</button></div>`;
   }
   return html`<${Proposal} step=${step} can=${can} onDone=${done} />`;
@@ -105,6 +109,75 @@ export function HoverCalibration({ can }) {
     <h2>Hover rate from the rig</h2>
     <p>Holds the swimmer where it is, measures its axial velocity at five rates about the hover
       preset, and proposes the presets; the rig stops when it is done.</p>
-    ${id ? html`<${Progress} id=${id} can=${can} />` : html`<${Request} can=${can} />`}
+    ${id ? html`<${Progress} id=${id} can=${can} action="calibrate_hover" name="calibrate-hover"
+      storeKey="calibration" Proposal=${HoverProposal} />` : html`<${Request} can=${can} />`}
+  </section>`;
+}
+
+function ScanRequest({ can }) {
+  const [frequencies, setFrequencies] = useState("");
+  const [amplitude, setAmplitude] = useState("");
+  const [settle, setSettle] = useState(1.0);
+  const [measure, setMeasure] = useState(3.0);
+  const submit = async (event) => {
+    event.preventDefault();
+    const body = { settle_s: Number(settle), measure_s: Number(measure) };
+    if (amplitude !== "") body.amplitude_vpp = Number(amplitude);
+    const listed = frequencies.split(",").map((f) => f.trim()).filter(Boolean);
+    body.frequencies_hz = listed.map((f) => Number(f) * 1e6);
+    const reply = await act("POST", "/calibrate/acoustic", body);
+    if (reply) store.set({ scan: reply.id });
+  };
+  return html`<form onSubmit=${submit} data-testid="scan-acoustic-form">
+    <fieldset disabled=${!can}>
+      <label>frequencies (MHz, comma-separated; empty: the band in 0.5 MHz steps) <input type="text"
+        name="scan_frequencies_mhz" value=${frequencies} onInput=${(e) => setFrequencies(e.target.value)} /></label>
+      <label>drive at the generator (Vpp, empty: the acoustic settings') <input type="number" step="any" min="0"
+        name="scan_amplitude_vpp" value=${amplitude} onInput=${(e) => setAmplitude(e.target.value)} /></label>
+      <label>settle before each window (s) <input type="number" step="any" min="0" name="scan_settle_s"
+        value=${settle} onInput=${(e) => setSettle(e.target.value)} /></label>
+      <label>measure each window (s) <input type="number" step="any" min="2.5" name="scan_measure_s"
+        value=${measure} onInput=${(e) => setMeasure(e.target.value)} /></label>
+      <button type="submit">Scan the transducer</button>
+    </fieldset>
+  </form>`;
+}
+
+function ScanProposal({ step, can, onDone }) {
+  const proposal = step.detail.proposal;
+  const [low, high] = proposal.frequency_interval_hz;
+  const accept = async () => {
+    const fresh = await call("GET", "/settings/acoustic");
+    if (await act("PUT", "/settings/acoustic", { ...fresh, frequency_hz: proposal.frequency_hz })) {
+      notify(`acoustic frequency set: ${num(proposal.frequency_hz / 1e6)} MHz`, "info");
+      onDone();
+    }
+  };
+  return html`<div data-testid="scan-acoustic-proposal">
+    <table>
+      <thead><tr><th>frequency (MHz)</th><th>Δv (mm/s)</th><th>± 95 % (mm/s)</th></tr></thead>
+      <tbody>${step.detail.points.map((p) => html`<tr class=${p.frequency_hz === proposal.frequency_hz ? "best" : ""}>
+        <td>${num(p.frequency_hz / 1e6)}</td><td>${num(p.delta_v_mm_s, 3)}</td><td>${num(p.delta_v_ci95_mm_s, 2)}</td></tr>`)}</tbody>
+    </table>
+    <p>largest push at <strong data-testid="proposed-frequency_mhz">${num(proposal.frequency_hz / 1e6)}</strong> MHz:
+      Δv ${num(proposal.delta_v_mm_s, 3)} ± ${num(proposal.delta_v_ci95_mm_s, 2)} mm/s ${low === high
+        ? "(no other frequency comes within its interval)"
+        : `(not told apart from ${num(low / 1e6)}–${num(high / 1e6)} MHz)`}</p>
+    <div class="buttons">
+      <button disabled=${!can} onClick=${accept}>Accept into the acoustic settings</button>
+      <button onClick=${onDone}>Discard</button>
+    </div>
+  </div>`;
+}
+
+export function AcousticScan({ can }) {
+  const id = useStore((s) => s.scan);
+  return html`<section class="settings calibrate" data-testid="scan-acoustic">
+    <h2>Transducer frequency from the rig</h2>
+    <p>Holds the swimmer where it is and, at each frequency of the transducer's band, measures its
+      axial velocity with the transducer off and on at one drive; proposes the frequency of the
+      largest push. Every frequency is checked against the limits first.</p>
+    ${id ? html`<${Progress} id=${id} can=${can} action="scan_acoustic" name="scan-acoustic"
+      storeKey="scan" Proposal=${ScanProposal} />` : html`<${ScanRequest} can=${can} />`}
   </section>`;
 }

@@ -3,7 +3,10 @@ import { useState } from "preact/hooks";
 
 import { EventLog } from "./events.js";
 import { html } from "./html.js";
+import { JogPad } from "./jog.js";
 import { LearnSwimmer } from "./learn.js";
+import { LiveNumbers } from "./numbers.js";
+import { PathEditor } from "./path.js";
 import { LivePlots } from "./plots.js";
 import { act } from "./status.js";
 import { store, useStore } from "./store.js";
@@ -77,11 +80,14 @@ function ModeControls() {
     ${!control.can && html`<p class="readonly" data-testid="readonly">${control.why}</p>`}
     ${control.campaign && html`<p class="readonly">campaign ${control.campaign} is running: pause or abort it first</p>`}
     <${TargetForm} can=${manual} allowed=${allowed} />
+    <${PathEditor} can=${manual} allowed=${allowed} />
     <div class="buttons">
       ${CONTROLS.map(([transition, label, path]) => html`<button data-testid=${`control-${transition}`}
         disabled=${!(transition === "stop" ? control.can : manual) || !allowed.includes(transition)}
         onClick=${() => press(transition, path)}>${label}</button>`)}
     </div>
+    <${JogPad} can=${manual} allowed=${allowed} />
+    <${LiveNumbers} />
     <${LearnSwimmer} can=${control.can} />
   </section>`;
 }

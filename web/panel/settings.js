@@ -5,7 +5,7 @@
 import { useEffect, useRef, useState } from "preact/hooks";
 
 import { ApiError, call } from "./api.js";
-import { HoverCalibration } from "./calibrate.js";
+import { AcousticScan, HoverCalibration } from "./calibrate.js";
 import { labelOf, num } from "./format.js";
 import { html } from "./html.js";
 import { useControl } from "./live.js";
@@ -210,5 +210,6 @@ export function SettingsPage() {
     ${SECTIONS.map(([name, title, schemaName]) => html`<${SettingsForm} key=${name} name=${name} title=${title}
       schemaName=${schemaName} all=${all} can=${can} />`)}
     <${HoverCalibration} can=${can} />
+    <${AcousticScan} can=${can} />
   </div>`;
 }

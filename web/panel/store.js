@@ -15,7 +15,9 @@ export const store = {
     notices: [], // refusals and failures, each until dismissed
     events: [], // the live event log, newest last
     target: null, // the INITIALIZE target being edited, [x, y, z] mm
+    path: null, // FOLLOW's path being edited: {waypoints: [{position_mm, threshold_mm, dwell_s}], speed_mm_s, timeout_s}
     calibration: null, // the id of the hover calibration's campaign, until accepted or discarded
+    scan: null, // the id of the transducer frequency scan's campaign, likewise
     learn: null, // "Learn this swimmer": {picking}, {busy}, or {proposal} until applied or discarded
   },
   set(patch) {

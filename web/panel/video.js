@@ -1,14 +1,16 @@
 // Live two-view video on a canvas, with the overlay drawn here from the telemetry of the same
 // frame, or the latest before it (each video message starts with its frame number; both come
 // at the display's rate, not always of the same frames): regions, estimate, target, its
-// threshold box, the last seconds' trail, a learned outline while it is proposed. A click sets
-// the target: x–y view → x, y; x–z → x, z (or, after "Learn this swimmer", picks the swimmer).
+// threshold box, the last seconds' trail, a learned outline while it is proposed, FOLLOW's
+// paths. A click sets the target: x–y view → x, y; x–z → x, z (or, after "Learn this swimmer",
+// picks the swimmer); a shift-click adds a waypoint to the path being edited.
 // The video socket closes while the tab is hidden.
 import { useEffect, useRef } from "preact/hooks";
 
 import { Channel } from "./connection.js";
 import { html } from "./html.js";
 import { drawLearned, learnAt } from "./learn.js";
+import { addWaypoint, drawPaths } from "./path.js";
 import { stats, store, telemetryBus } from "./store.js";
 import { centre, fromPixel, toPixel } from "./view.js";
 
@@ -116,7 +118,9 @@ export function Video() {
           const ctx = c.getContext("2d");
           ctx.drawImage(bitmap, 0, 0);
           const view = store.state.server && store.state.server.view;
-          if (view) drawOverlay(ctx, view, telemetryOf(frames, frame), trail, store.state.target);
+          const snapshot = telemetryOf(frames, frame);
+          if (view) drawOverlay(ctx, view, snapshot, trail, store.state.target);
+          if (view) drawPaths(ctx, view, snapshot, store.state.server.path);
           drawLearned(ctx);
           label.current.textContent = `frame ${frame}`;
           stats.videoFrames += 1;
@@ -162,6 +166,10 @@ export function Video() {
     }
     const hit = fromPixel(view, column, row);
     if (!hit) return;
+    if (event.shiftKey) {
+      addWaypoint(hit.name, hit.x_mm, hit.lateral_mm);
+      return;
+    }
     const target = [...(store.state.target || centre(view))];
     target[0] = Number(hit.x_mm.toFixed(2));
     target[hit.name === "xy" ? 1 : 2] = Number(hit.lateral_mm.toFixed(2));
@@ -170,12 +178,12 @@ export function Video() {
 
   return html`<section class="video">
     <canvas ref=${canvas} data-testid="video" onClick=${click}
-      title="Click in either view to set the INITIALIZE target"></canvas>
+      title="Click in either view to set the INITIALIZE target; shift-click to add a FOLLOW waypoint"></canvas>
     <div class="caption"><span ref=${label}>video connecting</span>
       <span class="legend"><i style="color:${COLOURS.estimate}">+ estimate</i>
       <i style="color:${COLOURS.target}">+ target, threshold</i>
       <i style="color:${COLOURS.trail}">— trail ${TRAIL_S} s</i>
-      <i style="color:${COLOURS.pending}">+ new target</i>
+      <i style="color:${COLOURS.pending}">+ new target, ┄ path being edited</i>
       <i style="color:#0891b2">○ learned outline</i></span></div>
   </section>`;
 }

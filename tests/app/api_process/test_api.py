@@ -304,7 +304,7 @@ def test_the_frequency_scan_over_http_is_refused_whole_beyond_a_limit_or_queued(
     assert refused.json()["detail"]["limit"] == "transducer mean power"
     assert refused.json()["detail"]["message"].startswith("at 2e+06 Hz: ")
     assert client.get("/api/v1/state").json()["active_campaign"] is None  # nothing queued
-    scan |= {"amplitude_vpp": 0.1, "settle_s": 0.3, "measure_s": 2.0}
+    scan |= {"amplitude_vpp": 0.1, "settle_s": 0.3, "measure_s": 2.5}
     submitted = client.post("/api/v1/calibrate/acoustic", json=scan)
     assert submitted.status_code == 201, submitted.text
     url = f"/api/v1/campaigns/{submitted.json()['id']}"
