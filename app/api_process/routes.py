@@ -626,6 +626,9 @@ async def calibrate_acoustic(
             limits.check(generator_settings(trial))
         except LimitViolationError as error:
             raise refusal(RigError.beyond(error, f"at {frequency_hz:g} Hz: ")) from None
+        except ValueError as error:  # outside the transducer's band, a burst longer than 1
+            said = f"at {frequency_hz:g} Hz: {error}"
+            raise refusal(RigError(ErrorKind.INVALID, said)) from None
     measure = ScanAcousticStep.model_validate(body.model_dump(exclude={"target_mm"}))
     campaign = Campaign(name="scan acoustic", steps=[_hold(api, body.target_mm), measure])
     return await _queue(api, queued(campaign), request)

@@ -469,10 +469,10 @@ class Engine:
         self.mode = target
         if target != Mode.FOLLOW:
             self._follower = None
+        # by hand there is no target; after it, or a path, hover where it is (a path's end
+        # sets its last waypoint after this)
         if target == Mode.JOG or (target == Mode.START and previous in (Mode.FOLLOW, Mode.JOG)):
-            self._reference = (
-                None  # no target by hand; then hover where it is (a path's end: there)
-            )
+            self._reference = None
         if target == Mode.IDLE:
             self._reference = None
             self._safe_outputs()

@@ -1,7 +1,8 @@
 """Steering beyond one target at the panel, in Chromium against `helixlab serve` on the wall
 clock: a path drawn by shift-clicks, edited and followed; JOG from the keyboard and from a game
 controller (the Gamepad API stubbed by the test), released every way an operator lets go; the
-live numbers; and the transducer's frequency scan accepted into the acoustic settings."""
+live numbers while hovering and during a push; and the transducer's frequency scan accepted into
+the acoustic settings."""
 
 import time
 
@@ -185,6 +186,15 @@ def test_the_operator_scans_the_transducer_and_accepts_its_best_frequency(acoust
     page.locator('input[name="target_x_mm"]').fill("8")
     button(page, "INITIALIZE").click()
     expect(mode(page)).to_have_text("START", timeout=REACH_S * 1000)
+    expect(page.get_by_test_id("live-velocity")).to_contain_text("±", timeout=10_000)
+    button(page, "ACOUSTIC on").click()  # the live numbers of a push, as it happens
+    expect(page.get_by_test_id("live-delta-v")).to_contain_text("±", timeout=15_000)
+    measured = float(page.get_by_test_id("live-force").inner_text().split("±")[0])
+    predicted = float(page.get_by_test_id("live-force-predicted").inner_text())
+    assert measured == pytest.approx(predicted, rel=0.2)  # µN: Δv × R_xx against the twin's
+    shoot(page, "21-live-numbers-acoustic")
+    button(page, "ACOUSTIC off").click()
+    expect(mode(page)).to_have_text("START")
     page.get_by_role("link", name="Settings").click()
     scan = page.get_by_test_id("scan-acoustic")
     scan.locator('input[name="scan_frequencies_mhz"]').fill("3.5, 3.0")

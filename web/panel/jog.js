@@ -56,6 +56,7 @@ export function JogPad({ can, allowed }) {
   const limitsRef = useRef(null);
   limitsRef.current = limits;
 
+  // the presets and the maximum tilt, read again whenever the pad takes focus (they may change)
   const load = async () => {
     try {
       const [drive, control] = await Promise.all([call("GET", "/settings/coils"), call("GET", "/settings/control")]);
@@ -130,7 +131,8 @@ export function JogPad({ can, allowed }) {
     <h3>JOG (hold to steer by hand)</h3>
     <div class=${`jog-pad ${sending ? "active" : ""}`} tabindex=${enabled ? 0 : -1} data-testid="jog-pad"
       role="application" aria-label="jog pad: hold arrow keys to lean, page keys to rise or sink"
-      aria-disabled=${!enabled} onKeyDown=${enabled ? keyDown : undefined} onKeyUp=${keyUp} onBlur=${release}>
+      aria-disabled=${!enabled} onKeyDown=${enabled ? keyDown : undefined} onKeyUp=${keyUp} onBlur=${release}
+      onFocus=${load}>
       ${enabled ? html`<p>Click here, then hold ←/→ (y), ↑/↓ (z), PageUp/PageDown (rise/sink); or hold a game
         controller's right trigger and use its sticks. Let go to hover.</p>`
         : html`<p class="muted">${can ? "not from this mode" : "take the lock to jog"}</p>`}

@@ -303,6 +303,12 @@ def test_the_frequency_scan_over_http_is_refused_whole_beyond_a_limit_or_queued(
     assert refused.status_code == 422  # 5 cycles at 5 kHz of 2 MHz: 194 mW > 125 mW
     assert refused.json()["detail"]["limit"] == "transducer mean power"
     assert refused.json()["detail"]["message"].startswith("at 2e+06 Hz: ")
+    outside = client.post("/api/v1/calibrate/acoustic", json=scan | {"frequencies_hz": [16e6]})
+    assert outside.status_code == 422
+    assert (
+        outside.json()["detail"]
+        == "at 1.6e+07 Hz: transducer band: 1.6e+07 Hz is outside 2e+06–5e+06 Hz"
+    )
     assert client.get("/api/v1/state").json()["active_campaign"] is None  # nothing queued
     scan |= {"amplitude_vpp": 0.1, "settle_s": 0.3, "measure_s": 2.5}
     submitted = client.post("/api/v1/calibrate/acoustic", json=scan)
