@@ -306,9 +306,9 @@ class CampaignRunner:
                 if outcome == "done":
                     self._command(AcousticOn())
                     outcome, during = self._window(step, snapshots)
-                    self._command(AcousticOff())
                 if outcome != "done":
-                    return outcome
+                    return outcome  # a fault (outputs off already) or an abort
+                self._command(AcousticOff())
                 points.append(_scan_point(trial.frequency_hz, before, during))
                 here = self._position_mm()
                 if (

@@ -47,12 +47,17 @@ def test_the_best_is_the_largest_push_with_the_frequencies_it_cannot_be_told_fro
 
 
 @pytest.fixture(scope="module")
-def scanned():
-    config = RigConfig.model_validate(ACOUSTIC_RIG)
-    f_hover = hover_rate_hz(config)
-    config = RigConfig.model_validate(
+def acoustic_config() -> RigConfig:
+    """A travelling wave in a thinner fluid, hovering at the twin's own rate."""
+    f_hover = hover_rate_hz(RigConfig.model_validate(ACOUSTIC_RIG))
+    return RigConfig.model_validate(
         ACOUSTIC_RIG | {"drive": {"f_hover_hz": f_hover, "f_up_hz": f_hover + 5}}
     )
+
+
+@pytest.fixture(scope="module")
+def scanned(acoustic_config):
+    config = acoustic_config
     steps = [
         {"action": "initialize", "target_mm": [8.0, 0.0, 0.0], "timeout_s": 30},
         {"action": "scan_acoustic", "amplitude_vpp": 0.03, "settle_s": 0.5, "measure_s": 2.5},
@@ -104,3 +109,18 @@ def test_a_frequency_beyond_the_power_limit_refuses_the_scan_before_anything_mov
     assert "scan_acoustic at 2e+06 Hz: transducer mean power" in results[0].detail["reason"]
     assert frames <= 1  # nothing ran
     np.testing.assert_equal(rig.simulated_generator.output.output_on, False)
+
+
+def test_a_push_that_takes_the_swimmer_out_of_view_ends_the_scan_in_a_fault(acoustic_config):
+    """0.09 Vpp at the chain's 3.0 MHz resonance: 4 mm/s, out of the view within the window."""
+    steps = [
+        {"action": "initialize", "target_mm": [8.0, 0.0, 0.0], "timeout_s": 30},
+        {"action": "scan_acoustic", "frequencies_hz": [3.0e6], "amplitude_vpp": 0.09},
+    ]
+    with assemble(acoustic_config) as rig:
+        engine = Engine(rig)
+        results = CampaignRunner(engine).run(Campaign.model_validate({"steps": steps}))
+        assert not rig.simulated_generator.output.output_on
+        assert engine.config.acoustic == acoustic_config.acoustic  # put back, in FAULT too
+    assert results[1].outcome == "fault"
+    assert "lost tracking" in results[1].detail["fault"]
