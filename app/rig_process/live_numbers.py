@@ -26,6 +26,7 @@ import contextlib
 import logging
 import math
 import multiprocessing
+import os
 import threading
 from collections import deque
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -224,7 +225,7 @@ class LiveNumbers:
         if self._worker is None:
             context = multiprocessing.get_context("spawn")  # nothing of the rig's threads
             self._worker = ProcessPoolExecutor(
-                1, context, initializer=behind_the_rig, initargs=(WORKER_NICE,)
+                1, context, initializer=behind_the_rig, initargs=(WORKER_NICE, os.getpid())
             )
         return self._worker
 
