@@ -26,7 +26,6 @@ import contextlib
 import logging
 import math
 import multiprocessing
-import os
 import threading
 from collections import deque
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -225,7 +224,7 @@ class LiveNumbers:
         if self._worker is None:
             context = multiprocessing.get_context("spawn")  # nothing of the rig's threads
             self._worker = ProcessPoolExecutor(
-                1, context, initializer=behind_the_rig, initargs=(WORKER_NICE, os.getpid())
+                1, context, initializer=behind_the_rig, initargs=(WORKER_NICE,)
             )
         return self._worker
 

@@ -56,15 +56,15 @@ def lower_priority(nice: int) -> str:
     return f"nice {got}" + (" (the rig is real-time)" if realtime_parent else "")
 
 
-def behind_the_rig(nice: int, rig_pid: int) -> None:
+def behind_the_rig(nice: int) -> None:
     """A helper process of the rig's (the live numbers' worker), first thing: behind the loop
-    (`lower_priority`), and gone when the rig (`rig_pid`, its parent) is, even if that was
-    before it got here. Its parent dead, a pool's worker would wait for work for good: it holds
-    its own end of the queue."""
+    (`lower_priority`), and gone when the rig is. Its parent dead, a pool's worker would wait
+    for work for good: it holds its own end of the queue."""
     lower_priority(nice)
+    rig = os.getppid()
 
     def orphaned() -> None:
-        while os.getppid() == rig_pid:
+        while os.getppid() == rig:
             time.sleep(ORPHAN_CHECK_S)
         os._exit(0)
 
