@@ -9,15 +9,13 @@ changed there, as the report leaves out). The report, made after the window, als
 the velocity settled; live, the whole window counts. The prediction averages the force over at
 most `PREDICTED_POSITIONS` of the window's positions, evenly spread.
 
-Frames are taken on the engine's thread (a tuple appended). Once a second a thread of its own
-hands them to a worker process, which computes the numbers behind the loop: under the normal
-scheduler at nice 10, which its initializer sets (from a module that imports only the standard
-library) before it imports the model; only its interpreter's start runs at the rig's priority,
-and the rig's own threads all keep theirs. In the rig's process the model's first prediction
-(the twin built, its silhouette rendered: 0.9 s) and the per-second fits held the GIL from the
-loop: the supervisor's longest heartbeat gap over an operator's session grew from 37 to 64 ms
-on the thesis rig (limit 100 ms; `make bench`, `rig_heartbeat_max_gap_ms_operator_flow_thesis`).
-A second's numbers not ready by the next are not waited for: that second is skipped.
+Frames are taken on the engine's thread (a tuple appended). Once a second a thread of its own,
+under the normal scheduler, hands them to a worker process, which computes the numbers: in
+the rig's process the model's first prediction (the twin built, its silhouette rendered, 0.9 s)
+and the per-second fits held the GIL from the loop, and the supervisor's longest heartbeat gap
+over an operator's session grew from 37 to 64 ms on the thesis rig (limit 100 ms; `make bench`,
+`rig_heartbeat_max_gap_ms_operator_flow_thesis`). A second's numbers not ready by the next
+are not waited for: that second is skipped.
 """
 
 from __future__ import annotations
@@ -26,7 +24,9 @@ import contextlib
 import logging
 import math
 import multiprocessing
+import os
 import threading
+import time
 from collections import deque
 from concurrent.futures import Future, ProcessPoolExecutor
 from functools import lru_cache
@@ -40,7 +40,7 @@ from app.loop.modes import Mode
 from app.loop.telemetry import Message, Snapshot
 from app.report import force
 from app.report.velocity import Velocity, block_s, window_velocity
-from app.supervisor.priority import behind_the_rig
+from app.supervisor.priority import lower_priority
 
 WINDOW_S = 4.0  # "the last seconds": eight blocks of half a second
 BEFORE_S = 10.0  # START before ACOUSTIC on, at most, for the velocity before
@@ -50,6 +50,7 @@ PREDICTED_POSITIONS = 500
 MODES = list(Mode)  # a frame's mode as its index here, so that a frame is four floats
 START, ACOUSTIC = MODES.index(Mode.START), MODES.index(Mode.ACOUSTIC)
 WORKER_NICE = 10
+ORPHAN_CHECK_S = 0.5
 log = logging.getLogger(__name__)
 
 
@@ -171,6 +172,20 @@ def _in_worker(frames: np.ndarray, config_json: str) -> dict[str, Any]:
     return numbers(frames, _config(config_json))
 
 
+def _worker_started() -> None:
+    """Behind the loop; and gone with the rig (killed, its worker would wait for work for
+    good: it holds its own copy of the queue's other end)."""
+    lower_priority(WORKER_NICE)
+    rig = os.getppid()
+
+    def orphaned() -> None:
+        while os.getppid() == rig:
+            time.sleep(ORPHAN_CHECK_S)
+        os._exit(0)
+
+    threading.Thread(target=orphaned, name="rig-watch", daemon=True).start()
+
+
 class LiveNumbers:
     """Subscribed to the engine; `latest` is the last second's numbers ({} outside START and
     ACOUSTIC)."""
@@ -196,6 +211,7 @@ class LiveNumbers:
                 self._frames.append(row_of(message))
 
     def _run(self) -> None:
+        lower_priority(WORKER_NICE)  # this thread, and the worker it starts, behind the loop
         while not self._stop.wait(PERIOD_S):
             self._collect()
             with self._lock:
@@ -223,9 +239,7 @@ class LiveNumbers:
     def _pool(self) -> ProcessPoolExecutor:
         if self._worker is None:
             context = multiprocessing.get_context("spawn")  # nothing of the rig's threads
-            self._worker = ProcessPoolExecutor(
-                1, context, initializer=behind_the_rig, initargs=(WORKER_NICE,)
-            )
+            self._worker = ProcessPoolExecutor(1, context, initializer=_worker_started)
         return self._worker
 
     def _close_worker(self) -> None:

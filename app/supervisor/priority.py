@@ -20,10 +20,6 @@ says what it got, in words, at start.
 from __future__ import annotations
 
 import os
-import threading
-import time
-
-ORPHAN_CHECK_S = 0.5
 
 
 def raise_priority(nice: int, realtime_priority: int) -> str:
@@ -54,18 +50,3 @@ def lower_priority(nice: int) -> str:
     got = max(os.getpriority(os.PRIO_PROCESS, 0), 0 if realtime_parent else nice)
     os.setpriority(os.PRIO_PROCESS, 0, got)
     return f"nice {got}" + (" (the rig is real-time)" if realtime_parent else "")
-
-
-def behind_the_rig(nice: int) -> None:
-    """A helper process of the rig's (the live numbers' worker), first thing: behind the loop
-    (`lower_priority`), and gone when the rig is. Its parent dead, a pool's worker would wait
-    for work for good: it holds its own end of the queue."""
-    lower_priority(nice)
-    rig = os.getppid()
-
-    def orphaned() -> None:
-        while os.getppid() == rig:
-            time.sleep(ORPHAN_CHECK_S)
-        os._exit(0)
-
-    threading.Thread(target=orphaned, name="rig-watch", daemon=True).start()

@@ -81,7 +81,7 @@ export function JogPad({ can, allowed }) {
     let padHeld = false;
     const tick = () => {
       const lim = limitsRef.current;
-      if (!lim || document.hidden) return; // a hidden tab never jogs, whatever a pad holds
+      if (!lim) return;
       const pad = firstPad();
       let axes = null;
       if (pad && pad.buttons[TRIGGER] && pad.buttons[TRIGGER].pressed) {
