@@ -9,13 +9,8 @@ changed there, as the report leaves out). The report, made after the window, als
 the velocity settled; live, the whole window counts. The prediction averages the force over at
 most `PREDICTED_POSITIONS` of the window's positions, evenly spread.
 
-Frames are taken on the engine's thread (a tuple appended). Once a second a thread of its own,
-under the normal scheduler, hands them to a worker process, which computes the numbers: in
-the rig's process the model's first prediction (the twin built, its silhouette rendered, 0.9 s)
-and the per-second fits held the GIL from the loop, and the supervisor's longest heartbeat gap
-over an operator's session grew from 37 to 64 ms on the thesis rig (limit 100 ms; `make bench`,
-`rig_heartbeat_max_gap_ms_operator_flow_thesis`). A second's numbers not ready by the next
-are not waited for: that second is skipped.
+Frames are taken on the engine's thread (a tuple appended) and the numbers computed once a
+second on a thread of their own, never the engine's.
 """
 
 from __future__ import annotations
@@ -23,13 +18,8 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
-import multiprocessing
-import os
 import threading
-import time
 from collections import deque
-from concurrent.futures import Future, ProcessPoolExecutor
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -40,26 +30,14 @@ from app.loop.modes import Mode
 from app.loop.telemetry import Message, Snapshot
 from app.report import force
 from app.report.velocity import Velocity, block_s, window_velocity
-from app.supervisor.priority import lower_priority
 
 WINDOW_S = 4.0  # "the last seconds": eight blocks of half a second
 BEFORE_S = 10.0  # START before ACOUSTIC on, at most, for the velocity before
 KEPT_S = 130.0  # frames kept: an ACOUSTIC window's Δv counts its last two minutes at most
 PERIOD_S = 1.0
 PREDICTED_POSITIONS = 500
-MODES = list(Mode)  # a frame's mode as its index here, so that a frame is four floats
-START, ACOUSTIC = MODES.index(Mode.START), MODES.index(Mode.ACOUSTIC)
-WORKER_NICE = 10
-ORPHAN_CHECK_S = 0.5
+HOVERING = (Mode.START.value, Mode.ACOUSTIC.value)
 log = logging.getLogger(__name__)
-
-
-def row_of(snapshot: Snapshot) -> tuple[float, float, float, float]:
-    """(time_s, x_mm or NaN, |rotation| Hz, mode's index) of one frame."""
-    e = snapshot.estimate
-    x_mm = math.nan if e is None or e.x_mm is None else e.x_mm
-    rotation_hz = abs(snapshot.field_command.frequency_hz)
-    return (snapshot.time_s, x_mm, rotation_hz, float(MODES.index(snapshot.mode)))
 
 
 def _velocity(
@@ -91,25 +69,27 @@ def _as_json(value: Velocity | str) -> dict[str, Any]:
     return {"mean_mm_s": None, "ci95_mm_s": None, "why_not": value}
 
 
-def numbers(frames: np.ndarray, config: RigConfig) -> dict[str, Any]:
-    """The live numbers from `row_of` each frame, oldest first (an (n, 4) array); an empty dict
-    outside START and ACOUSTIC."""
-    if not len(frames) or int(frames[-1, 3]) not in (START, ACOUSTIC):
+def numbers(frames: list[tuple[float, float, float, str]], config: RigConfig) -> dict[str, Any]:
+    """The live numbers from (time_s, x_mm or NaN, |rotation| Hz, mode) per frame, oldest
+    first; an empty dict outside START and ACOUSTIC."""
+    if not frames or frames[-1][3] not in HOVERING:
         return {}
-    time_s, x_mm, rotation_hz = frames[:, 0], frames[:, 1], frames[:, 2]
-    mode = frames[:, 3].astype(int)
+    time_s = np.array([f[0] for f in frames])
+    x_mm = np.array([f[1] for f in frames])
+    rotation_hz = np.array([f[2] for f in frames])
+    mode = np.array([f[3] for f in frames])
     end = len(frames)
     on = _stretch_start(mode, end)
     first = _skip_block(time_s, rotation_hz, on, end)
     recent = max(first, int(np.searchsorted(time_s, time_s[-1] - WINDOW_S)))
     out: dict[str, Any] = {
-        "mode": MODES[mode[-1]].value,
+        "mode": str(mode[-1]),
         "time_s": float(time_s[-1]),
         "window_s": WINDOW_S,
         "velocity": _as_json(_velocity(time_s, x_mm, rotation_hz, recent, end)),
         "acoustic": None,
     }
-    if mode[-1] == ACOUSTIC:
+    if mode[-1] == Mode.ACOUSTIC.value:
         out["acoustic"] = _acoustic(time_s, x_mm, rotation_hz, mode, on, first, config)
     return out
 
@@ -125,7 +105,7 @@ def _acoustic(
 ) -> dict[str, Any]:
     end = len(time_s)
     before: Velocity | str = "no START before it"
-    if on > 0 and mode[on - 1] == START:
+    if on > 0 and mode[on - 1] == Mode.START.value:
         start = _stretch_start(mode, on)
         start = max(
             _skip_block(time_s, rotation_hz, start, on),
@@ -163,42 +143,17 @@ def _acoustic(
     return out
 
 
-@lru_cache(maxsize=4)
-def _config(config_json: str) -> RigConfig:
-    return RigConfig.model_validate_json(config_json)
-
-
-def _in_worker(frames: np.ndarray, config_json: str) -> dict[str, Any]:
-    return numbers(frames, _config(config_json))
-
-
-def _worker_started() -> None:
-    """Behind the loop; and gone with the rig (killed, its worker would wait for work for
-    good: it holds its own copy of the queue's other end)."""
-    lower_priority(WORKER_NICE)
-    rig = os.getppid()
-
-    def orphaned() -> None:
-        while os.getppid() == rig:
-            time.sleep(ORPHAN_CHECK_S)
-        os._exit(0)
-
-    threading.Thread(target=orphaned, name="rig-watch", daemon=True).start()
-
-
 class LiveNumbers:
     """Subscribed to the engine; `latest` is the last second's numbers ({} outside START and
     ACOUSTIC)."""
 
     def __init__(self, engine: Engine) -> None:
         self._engine = engine
-        self._frames: deque[tuple[float, float, float, float]] = deque(
+        self._frames: deque[tuple[float, float, float, str]] = deque(
             maxlen=max(1, round(KEPT_S * engine.config.camera.fps))
         )
         self._lock = threading.Lock()
         self._stop = threading.Event()
-        self._worker: ProcessPoolExecutor | None = None  # started when first needed
-        self._pending: Future[dict[str, Any]] | None = None
         self.latest: dict[str, Any] = {}
         engine.subscribe(self._receive)
         self._thread = threading.Thread(target=self._run, name="live-numbers", daemon=True)
@@ -206,49 +161,25 @@ class LiveNumbers:
 
     def _receive(self, message: Message) -> None:
         """On the engine's thread: one tuple kept."""
-        if isinstance(message, Snapshot):
-            with self._lock:
-                self._frames.append(row_of(message))
+        if not isinstance(message, Snapshot):
+            return
+        e = message.estimate
+        x_mm = math.nan if e is None or e.x_mm is None else e.x_mm
+        rotation_hz = abs(message.field_command.frequency_hz)
+        with self._lock:
+            self._frames.append((message.time_s, x_mm, rotation_hz, message.mode.value))
 
     def _run(self) -> None:
-        lower_priority(WORKER_NICE)  # this thread, and the worker it starts, behind the loop
         while not self._stop.wait(PERIOD_S):
-            self._collect()
             with self._lock:
-                hovering = bool(self._frames) and self._frames[-1][3] in (START, ACOUSTIC)
-                frames = np.array(self._frames) if hovering else None
-            if frames is None:
-                self.latest = {}
-            elif self._pending is None:
-                config_json = self._engine.config.model_dump_json()
-                self._pending = self._pool().submit(_in_worker, frames, config_json)
-
-    def _collect(self) -> None:
-        """The numbers of the second before, if they are ready."""
-        pending = self._pending
-        if pending is None or not pending.done():
-            return
-        self._pending = None
-        try:
-            self.latest = pending.result()
-        except Exception as error:  # a bug, a worker gone: said, and tried again next second
-            log.exception("the live numbers failed")
-            self.latest = {"error": repr(error)}
-            self._close_worker()
-
-    def _pool(self) -> ProcessPoolExecutor:
-        if self._worker is None:
-            context = multiprocessing.get_context("spawn")  # nothing of the rig's threads
-            self._worker = ProcessPoolExecutor(1, context, initializer=_worker_started)
-        return self._worker
-
-    def _close_worker(self) -> None:
-        worker, self._worker = self._worker, None
-        if worker is not None:
-            worker.shutdown(wait=False, cancel_futures=True)
+                frames = list(self._frames)
+            try:
+                self.latest = numbers(frames, self._engine.config)
+            except Exception as error:  # a bug here must not end the numbers for good
+                log.exception("the live numbers failed")
+                self.latest = {"error": repr(error)}
 
     def close(self) -> None:
         self._stop.set()
         self._engine.unsubscribe(self._receive)
         self._thread.join(timeout=2.0)
-        self._close_worker()

@@ -1,19 +1,14 @@
 """The live numbers against the twin's own truths: its centre of mass's velocity while hovering,
 and the velocity change its mobility and the radiation force predict in ACOUSTIC."""
 
-import multiprocessing
-import os
-import time
-
 import numpy as np
 import pytest
 
 from app.config import RigConfig
 from app.loop.commands import AcousticOn, Start
 from app.loop.engine import Engine
-from app.loop.modes import Mode
 from app.rig import assemble, twin_config
-from app.rig_process.live_numbers import MODES, LiveNumbers, numbers, row_of
+from app.rig_process.live_numbers import numbers
 from simulators.twin.acoustics import AcousticField
 from simulators.twin.twin import Twin
 from tests.scenarios.test_closed_loop import ACOUSTIC_RIG, hover_rate_hz
@@ -21,9 +16,17 @@ from tests.scenarios.test_closed_loop import ACOUSTIC_RIG, hover_rate_hz
 FPS = 30.0
 
 
-def frames_of(snapshots) -> np.ndarray:
-    """As `LiveNumbers` hands them to its worker."""
-    return np.array([row_of(s) for s in snapshots])
+def frames_of(snapshots) -> list[tuple[float, float, float, str]]:
+    """As `LiveNumbers` keeps them."""
+    return [
+        (
+            s.time_s,
+            s.estimate.x_mm if s.estimate.found else float("nan"),
+            abs(s.field_command.frequency_hz),
+            s.mode.value,
+        )
+        for s in snapshots
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -86,28 +89,5 @@ def test_too_short_a_window_says_why_and_outside_hovering_there_is_nothing(acous
     live = numbers(frames_of(snapshots[:30]), config)  # one second of START
     assert live["velocity"]["mean_mm_s"] is None
     assert "shorter than 4 blocks" in live["velocity"]["why_not"]
-    idle = np.array([(0.0, 5.0, 0.0, MODES.index(Mode.IDLE)), (0.033, 5.0, 0.0, 0)])
+    idle = [(0.0, 5.0, 0.0, "IDLE"), (0.033, 5.0, 0.0, "IDLE")]
     assert numbers(idle, config) == {}
-
-
-def test_the_numbers_come_from_a_worker_process_behind_the_loop():
-    """Off the rig's GIL: computed in a process of their own, under the normal scheduler at
-    nice 10, and handed back within a second or two."""
-    with assemble(RigConfig()) as rig:
-        engine = Engine(rig)
-        live = LiveNumbers(engine)
-        try:
-            engine.submit(Start())
-            for _ in range(round(5 * FPS)):  # 5 s of hovering, in virtual time
-                engine.step()
-            deadline = time.monotonic() + 30.0  # the worker's start: imports, the model
-            while time.monotonic() < deadline and not live.latest.get("velocity"):
-                time.sleep(0.1)
-            assert live.latest["mode"] == "START"
-            assert live.latest["velocity"]["mean_mm_s"] is not None
-            (worker,) = [p for p in multiprocessing.active_children() if "Spawn" in p.name]
-            assert worker.pid != os.getpid()
-            assert os.sched_getscheduler(worker.pid) == os.SCHED_OTHER
-            assert os.getpriority(os.PRIO_PROCESS, worker.pid) == 10
-        finally:
-            live.close()

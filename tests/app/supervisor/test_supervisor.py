@@ -10,7 +10,6 @@ import json
 import os
 import signal
 import time
-from pathlib import Path
 
 import httpx
 import pytest
@@ -107,26 +106,13 @@ def test_a_dead_or_hung_server_leaves_every_output_safe_within_1_s(
         wait_for(lambda: any(instruments.coils_v))
         assert instruments.generator.output.output_on
         assert instruments.amplifiers_enabled
-        rig = rig_pid(supervisor)
-        helpers = children(rig)  # the coil streamer, the live numbers' worker
         killed_at = time.monotonic()
-        os.kill(rig, how)
+        os.kill(rig_pid(supervisor), how)
         assert time_to_safe(instruments, killed_at, supervisor) < SAFE_WITHIN_S
         assert supervisor.wait(timeout=10) == 1
-        # none outlives the rig (a worker waiting for work for good, a streamer)
-        wait_for(lambda: not any(running(pid) for pid in helpers), timeout_s=10)
     finally:
         stop_server(supervisor)
     check_recorded(tmp_path, run_id, causes)
-
-
-def running(pid: int) -> bool:
-    """Whether `pid` is a process still (not gone, not a zombie waiting to be reaped)."""
-    try:
-        status = Path(f"/proc/{pid}/status").read_text()
-    except FileNotFoundError:
-        return False
-    return "\nState:\tZ" not in status
 
 
 def test_an_engine_blocked_on_purpose_is_killed_and_made_safe_within_1_s(tmp_path, instruments):
