@@ -29,12 +29,18 @@ $(CHROMIUM):
 run: setup
 	$(BIN)/helixlab serve
 
-# One test at a time by default: on this 2-core machine every parallel run tried flaked (the
-# README says which). `make test TEST_WORKERS=2` runs them in parallel, tests that share a
-# fixture on one worker and the wall-clock served ones one at a time (tests/conftest.py).
-TEST_WORKERS ?= 0
+# Two runs side by side (README, "The tests"): the wall-clock tests (marked realtime) one at a
+# time at normal priority, as if alone; the others at nice 19 in two pytest-xdist workers,
+# taking only the CPU the first leave. The second's report is printed when both are done.
+BEHIND_LOG := .artifacts/tests-behind-the-wall-clock.log
 test: setup
-	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
+	@mkdir -p .artifacts
+	@nice -n 19 $(BIN)/python -m pytest -m "not realtime" -n 2 --dist loadgroup \
+		> $(BEHIND_LOG) 2>&1 & behind=$$!; \
+	$(BIN)/python -m pytest -m realtime; realtime=$$?; \
+	wait $$behind; behind=$$?; \
+	echo "== the tests beside them, at nice 19 ($(BEHIND_LOG)):"; cat $(BEHIND_LOG); \
+	exit $$((realtime || behind))
 
 bench: setup  # stdout is the JSON alone
 	@$(BIN)/helixlab bench

@@ -3,10 +3,11 @@
 Property-based tests are derandomized by default so that CI is reproducible; to hunt for
 new counterexamples, run `HYPOTHESIS_PROFILE=explore make test`.
 
-`make test TEST_WORKERS=2` runs the tests in parallel workers (pytest-xdist, `--dist
-loadgroup`; serial is the default). Tests that share one of our module- or session-scoped
-fixtures (a server, a browser, a recorded run) are grouped onto one worker here, so that it is
-built once; a test's own `xdist_group` mark (`tests.servers.REALTIME`) wins over that.
+`make test` runs the tests marked `realtime` (`tests.servers.REALTIME`) one at a time, and the
+others beside them at nice 19 in two pytest-xdist workers (`--dist loadgroup`). Tests that
+share one of our module- or session-scoped fixtures (a recorded run, a sweep) are grouped onto
+one worker here, so that it is built once; the `realtime` ones share one group, so that no
+xdist run serves two rigs at once; a test's own `xdist_group` mark wins over both.
 """
 
 import inspect
@@ -61,6 +62,6 @@ def _shared_fixtures(item: pytest.Item) -> str | None:
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         if item.get_closest_marker("xdist_group") is None:
-            group = _shared_fixtures(item)
+            group = "realtime" if item.get_closest_marker("realtime") else _shared_fixtures(item)
             if group is not None:
                 item.add_marker(pytest.mark.xdist_group(group))

@@ -19,10 +19,12 @@ import pytest
 
 from tests.console import HELIXLAB
 
-# Serves a rig on the wall clock (SCHED_RR; the thesis rig at 143 fps takes a core or more):
-# two at once on this 2-core machine starve each other's heartbeat, so these tests run one at
-# a time, on one worker (the others' tests, at normal priority, cannot take their CPU).
-REALTIME = pytest.mark.xdist_group("realtime")
+# Runs on the wall clock: serves a rig (SCHED_RR; the thesis rig at 143 fps takes a core or
+# more), is watched by a supervisor, or streams to a simulated card against its deadlines. Two
+# at once on this 2-core machine starve each other's heartbeat, and CPU work beside them makes
+# them late: `make test` runs these one at a time at normal priority, and the rest beside them
+# at nice 19 (README, "The tests"); under pytest-xdist they share one worker (tests/conftest.py).
+REALTIME = pytest.mark.realtime
 
 
 def free_port() -> int:

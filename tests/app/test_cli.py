@@ -213,6 +213,7 @@ def test_simulate_takes_the_thesis_swirl_and_the_acoustic_shorthand():
         parser.parse_args(["simulate", "--swirl", "0.3", "--swirl-rad-s", "3"])
 
 
+@REALTIME  # a simulated instrument served on the wall clock
 def test_sim_instrument_serves_a_33220a_until_interrupted():
     import re
     import signal
@@ -242,6 +243,7 @@ def test_sim_instrument_serves_a_33220a_until_interrupted():
     assert "cannot listen" in done.stderr
 
 
+@REALTIME  # a simulated instrument served on the wall clock
 def test_sim_instrument_serves_a_daqmx_device_to_any_nidaqmx_program():
     import re
     import signal

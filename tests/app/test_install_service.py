@@ -13,7 +13,9 @@ import httpx
 import pytest
 
 from tests.console import helixlab
-from tests.servers import free_port
+from tests.servers import REALTIME, free_port
+
+pytestmark = REALTIME  # it serves on the wall clock
 
 
 def installed_unit(tmp_path, *extra: str) -> str:

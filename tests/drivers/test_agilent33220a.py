@@ -12,6 +12,9 @@ from drivers.base import (
 )
 from simulators.agilent33220a import Agilent33220A as SimulatedGenerator
 from simulators.scpi_server import ScpiServer
+from tests.servers import REALTIME
+
+pytestmark = REALTIME  # the driver's reply timeouts on the wall clock
 
 V384_BURST = GeneratorSettings(3.5e6, 0.2, 0.0, BurstSettings(cycles=5, rate_hz=5e3), True)
 

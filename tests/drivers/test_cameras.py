@@ -22,6 +22,9 @@ from drivers.base import (
 )
 from drivers.basler import BaslerCamera, _to_increment
 from drivers.opencv_camera import OpenCVCamera
+from tests.servers import REALTIME
+
+pytestmark = REALTIME  # the cameras' frames on the wall clock
 
 
 @pytest.fixture

@@ -14,6 +14,9 @@ from drivers.nidaq import NidaqCoilOutput, grpc_session
 from simulators.daqmx_grpc.device import PCI_6259, PCIE_6738, DeviceFault, SimulatedDaqmx
 from simulators.daqmx_grpc.server import DaqmxServer
 from tests.polling import wait_for
+from tests.servers import REALTIME
+
+pytestmark = REALTIME  # the card's watchdog on the wall clock
 
 LINE = "Dev1/port0/line0"
 

@@ -17,6 +17,9 @@ from drivers.base import AxisSine, CoilWaveform, InstrumentError
 from drivers.nidaq import NidaqCoilOutput, grpc_task_factory
 from simulators.daqmx_grpc.device import DeviceFault
 from tests.polling import wait_for
+from tests.servers import REALTIME
+
+pytestmark = REALTIME  # a card's generation on the wall clock
 
 RATE_HZ = 20_000.0
 CHANNELS = ("Dev1/ao0", "Dev1/ao1", "Dev1/ao2")

@@ -25,6 +25,9 @@ from tests.drivers.test_nidaq_grpc import (
     step_delays_s,
 )
 from tests.polling import wait_for
+from tests.servers import REALTIME
+
+pytestmark = REALTIME  # a card's buffer fed against its deadlines
 
 
 def spec_for(address: str) -> NidaqStreamSpec:

@@ -12,7 +12,9 @@ import httpx
 import pytest
 
 from tests.polling import wait_for
-from tests.servers import free_port, start_server, stop_server
+from tests.servers import REALTIME, free_port, start_server, stop_server
+
+pytestmark = REALTIME  # a supervised server, its heartbeat on the wall clock
 
 
 def state(port: int) -> dict:

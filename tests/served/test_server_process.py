@@ -18,7 +18,9 @@ import pytest
 from app.client import Client, ClientError
 from tests.console import HELIXLAB
 from tests.polling import wait_for
-from tests.servers import free_port, kill_9, start_server
+from tests.servers import REALTIME, free_port, kill_9, start_server
+
+pytestmark = REALTIME  # served on the wall clock or watched by a supervisor
 
 
 def recording_run(api: httpx.Client) -> str:

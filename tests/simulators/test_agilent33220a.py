@@ -6,6 +6,9 @@ import pytest
 
 from simulators.agilent33220a import Agilent33220A
 from simulators.scpi_server import ScpiServer
+from tests.servers import REALTIME
+
+pytestmark = REALTIME  # a served instrument on the wall clock
 
 
 @pytest.fixture

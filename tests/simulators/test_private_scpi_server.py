@@ -11,6 +11,9 @@ from drivers.agilent33220a import Agilent33220A as Driver
 from simulators.agilent33220a import Agilent33220A
 from simulators.scpi_server import PrivateScpiServer
 from tests.polling import wait_for
+from tests.servers import REALTIME
+
+pytestmark = REALTIME  # a served instrument on the wall clock
 
 STRANGER = """
 import socket, sys

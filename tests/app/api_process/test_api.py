@@ -20,6 +20,7 @@ from app.config import RigConfig
 from app.loop.modes import TRANSITIONS, Mode
 from app.rig_process.host import RigHost
 from tests.polling import wait_for
+from tests.servers import REALTIME
 
 OBSERVER = "observer-token-0123456789"
 OPERATOR = "operator-token-0123456789"
@@ -219,6 +220,7 @@ def test_a_path_is_followed_over_http_into_a_recorded_run_or_refused_whole(clien
     assert kinds.count("waypoint_reached") == 3
 
 
+@REALTIME  # the dead-man counts 250 ms of wall-clock time
 def test_a_jog_lasts_while_it_is_resent_and_only_for_the_lock_holder(client):
     jog = {"rate_hz": 3.0, "tilt_y_deg": 5.0, "tilt_z_deg": -2.0}
     assert client.post("/api/v1/jog", json=jog).status_code == 423

@@ -16,6 +16,7 @@ from app.loop.engine import Engine
 from app.rig import assemble
 from tests.app.api_process.test_api import OPERATOR, TOKENS, client_for, locked
 from tests.polling import wait_for
+from tests.servers import REALTIME
 
 
 def send(client, method: str, path: str, body, **headers):
@@ -168,6 +169,7 @@ def test_the_lock_records_who_took_it_whatever_name_they_gave(client):
     assert (lock["holder"], lock["by"]) == ("Ana", "local")
 
 
+@REALTIME  # served on the wall clock
 def test_memory_stays_flat_after_campaigns():
     """Measured as a rate over a short idle spell, in the rig's process and the API's of the
     served system: the leak this guards against (every frame kept for a campaign long gone)

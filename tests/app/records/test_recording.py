@@ -17,6 +17,7 @@ from app.records.catalog import Catalog
 from app.records.disk import DataDisk
 from app.records.recording import Recorder, Run, VideoSettings
 from drivers.base import CoilWaveform
+from tests.servers import REALTIME
 
 FPS = 30.0
 
@@ -99,6 +100,7 @@ def slow_encoder(monkeypatch):
     monkeypatch.setattr(Run, "_video", slow)
 
 
+@REALTIME
 def test_on_the_wall_clock_a_writer_behind_drops_images_and_keeps_every_row(tmp_path, slow_encoder):
     video = VideoSettings(FPS, codec="mjpg", backlog_s=0.1)  # 3 frames may wait
     recorder_frames = 40

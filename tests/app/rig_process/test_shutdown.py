@@ -11,6 +11,9 @@ from app.loop.modes import Mode
 from app.loop.telemetry import Event
 from app.rig_process.service import RigService
 from tests.polling import wait_for
+from tests.servers import REALTIME
+
+pytestmark = REALTIME  # stopping within bounds of wall-clock time
 
 
 def test_a_wedged_engine_cannot_keep_the_outputs_on(tmp_path):

@@ -14,6 +14,9 @@ from nidaqmx.system.watchdog import DOExpirationState, WatchdogTask
 from drivers.nidaq import grpc_session
 from simulators.daqmx_grpc.device import PCI_6259, SimulatedDaqmx
 from simulators.daqmx_grpc.server import DaqmxServer
+from tests.servers import REALTIME
+
+pytestmark = REALTIME  # a watchdog timer's 100 ms on the wall clock
 
 LINE = "Dev1/port0/line0"
 

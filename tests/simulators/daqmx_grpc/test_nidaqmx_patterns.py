@@ -13,6 +13,9 @@ from nidaqmx.errors import DaqError, DaqWriteError, RpcError
 from nidaqmx.stream_writers import AnalogMultiChannelWriter
 
 from simulators.daqmx_grpc.device import DeviceFault
+from tests.servers import REALTIME
+
+pytestmark = REALTIME  # a card's generation on the wall clock
 
 RATE_HZ = 10_000.0
 
