@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # Debian's Chromium, for the browser panel's tests and bench (Playwright drives the real binary).
 CHROMIUM := /usr/lib/chromium/chromium
 
-.PHONY: setup run test bench lint clean
+.PHONY: setup run test test-split bench lint clean
 
 setup: $(STAMP) $(CHROMIUM)
 
@@ -29,18 +29,24 @@ $(CHROMIUM):
 run: setup
 	$(BIN)/helixlab serve
 
-# Two runs side by side (README, "The tests"): the wall-clock tests (marked realtime) one at a
-# time at normal priority, as if alone; the others at nice 19 in two pytest-xdist workers,
-# taking only the CPU the first leave. The second's report is printed when both are done.
-BEHIND_LOG := .artifacts/tests-behind-the-wall-clock.log
+# The whole suite, one test at a time: CI's way, with no test beside another.
 test: setup
+	$(BIN)/python -m pytest
+
+# The same tests in about 13 minutes instead of 20 (README, "The tests"): the wall-clock ones
+# (marked realtime) one at a time at normal priority; the others beside them at nice 19 in two
+# pytest-xdist workers, taking the CPU the first leave; their report is printed at the end.
+# Not the default: a supervisor's 1 s bound was once seen at 1.5 s this way.
+BESIDE_LOG := .artifacts/tests-beside-the-wall-clock.log
+test-split: setup
 	@mkdir -p .artifacts
 	@nice -n 19 $(BIN)/python -m pytest -m "not realtime" -n 2 --dist loadgroup \
-		> $(BEHIND_LOG) 2>&1 & behind=$$!; \
+		> $(BESIDE_LOG) 2>&1 & beside=$$!; \
+	trap 'kill $$beside 2>/dev/null' INT TERM; \
 	$(BIN)/python -m pytest -m realtime; realtime=$$?; \
-	wait $$behind; behind=$$?; \
-	echo "== the tests beside them, at nice 19 ($(BEHIND_LOG)):"; cat $(BEHIND_LOG); \
-	exit $$((realtime || behind))
+	wait $$beside; beside=$$?; \
+	echo "== the tests beside them, at nice 19 ($(BESIDE_LOG)):"; cat $(BESIDE_LOG); \
+	exit $$((realtime || beside))
 
 bench: setup  # stdout is the JSON alone
 	@$(BIN)/helixlab bench

@@ -3,11 +3,12 @@
 Property-based tests are derandomized by default so that CI is reproducible; to hunt for
 new counterexamples, run `HYPOTHESIS_PROFILE=explore make test`.
 
-`make test` runs the tests marked `realtime` (`tests.servers.REALTIME`) one at a time, and the
-others beside them at nice 19 in two pytest-xdist workers (`--dist loadgroup`). Tests that
-share one of our module- or session-scoped fixtures (a recorded run, a sweep) are grouped onto
-one worker here, so that it is built once; the `realtime` ones share one group, so that no
-xdist run serves two rigs at once; a test's own `xdist_group` mark wins over both.
+`make test` runs the tests one at a time. `make test-split` runs those marked `realtime`
+(`tests.servers.REALTIME`) one at a time, and the others beside them at nice 19 in two
+pytest-xdist workers (`--dist loadgroup`). Tests that share one of our module- or
+session-scoped fixtures (a recorded run, a sweep) are grouped onto one worker here, so that it
+is built once; the `realtime` ones share one group, so that no xdist run serves two rigs at
+once; a test's own `xdist_group` mark wins over both.
 """
 
 import inspect

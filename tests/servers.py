@@ -22,8 +22,8 @@ from tests.console import HELIXLAB
 # Runs on the wall clock: serves a rig (SCHED_RR; the thesis rig at 143 fps takes a core or
 # more), is watched by a supervisor, or streams to a simulated card against its deadlines. Two
 # at once on this 2-core machine starve each other's heartbeat, and CPU work beside them makes
-# them late: `make test` runs these one at a time at normal priority, and the rest beside them
-# at nice 19 (README, "The tests"); under pytest-xdist they share one worker (tests/conftest.py).
+# them late: `make test-split` runs these one at a time at normal priority, and the rest beside
+# them at nice 19 (README, "The tests"); under pytest-xdist they share one worker.
 REALTIME = pytest.mark.realtime
 
 
