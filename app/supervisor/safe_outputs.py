@@ -10,6 +10,8 @@ from __future__ import annotations
 import contextlib
 import functools
 
+import pyvisa
+
 from app.config import RigConfig
 from drivers.agilent33220a import Agilent33220A
 from drivers.base import InstrumentError
@@ -86,9 +88,14 @@ def _nothing() -> None:
 
 
 def preload(config: RigConfig) -> None:
-    """Import the vendor libraries now, so that making safe does not wait for them later."""
+    """Import now what making safe will use, so that it does not wait for imports then: they
+    took 0.23 s of a first making safe's 0.31 s here (0.07 s once imported), and more on a
+    busy machine. Nothing is opened: a resource manager is no connection."""
+    if not config.generator.simulated:
+        pyvisa.ResourceManager("@py").close()  # imports pyvisa-py's backend and its sessions
     if not config.coils.simulated:
         import drivers.nidaq  # noqa: F401
 
         if config.coils.grpc_address:
             import grpc  # noqa: F401
+            import nidaqmx._grpc_interpreter  # noqa: F401  (nidaqmx's, at a first gRPC task)
