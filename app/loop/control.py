@@ -27,7 +27,6 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from scipy.signal import savgol_coeffs
 
 from app.config import ControlConfig
 from app.loop.field import Direction, propels_up
@@ -35,6 +34,16 @@ from app.loop.field import Direction, propels_up
 DERIVATIVE_SAMPLES = 10
 DERIVATIVE_ORDER = 2
 MAX_AVERAGE_S = 2.0  # the rotation average spans at most this (a rotation at ≥ 0.5 Hz)
+
+
+def newest_slope_weights(samples: int, order: int, period_s: float) -> np.ndarray:
+    """Savitzky–Golay weights w: w @ (the last `samples` values, oldest first) is the slope at
+    the newest of the least-squares polynomial of `order` through them, per second. (What
+    scipy.signal.savgol_coeffs(..., deriv=1, pos=samples - 1, use="dot") gives; scipy.signal
+    took 0.6 s of the rig's start to import.)"""
+    t_s = (np.arange(samples) - (samples - 1)) * period_s  # the newest at t = 0
+    weights: np.ndarray = np.linalg.pinv(np.vander(t_s, order + 1, increasing=True))[1]
+    return weights
 
 
 class Reference(Protocol):
@@ -89,9 +98,7 @@ class SteeringController:
         self.period_s = period_s
         self.sign = sign
         n = DERIVATIVE_SAMPLES
-        self._derivative = savgol_coeffs(
-            n, DERIVATIVE_ORDER, deriv=1, delta=period_s, pos=n - 1, use="dot"
-        )
+        self._derivative = newest_slope_weights(n, DERIVATIVE_ORDER, period_s)
         self.reset()
 
     def reset(self) -> None:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import stats
+from scipy.special import stdtrit  # Student's t quantile: scipy.stats costs 1 s to import
 
 FloatArray = NDArray[np.float64]
 MIN_BLOCK_S = 0.5
@@ -81,7 +81,7 @@ def window_velocity(time_s: FloatArray, x_mm: FloatArray, rotation_hz: float) ->
     standard_error = math.sqrt(
         float(residual @ residual) / dof / float(np.sum((t - t.mean()) ** 2))
     )
-    half_width = float(stats.t.ppf(0.5 + CONFIDENCE / 2, dof)) * standard_error
+    half_width = float(stdtrit(dof, 0.5 + CONFIDENCE / 2)) * standard_error
     return Velocity(float(slope), half_width, len(x), length_s, start_s, end_s)
 
 

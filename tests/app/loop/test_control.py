@@ -7,7 +7,13 @@ import numpy as np
 import pytest
 
 from app.config import ControlConfig, RigConfig
-from app.loop.control import SineTarget, SteeringController, rotation_rate_hz, steering_sign
+from app.loop.control import (
+    SineTarget,
+    SteeringController,
+    newest_slope_weights,
+    rotation_rate_hz,
+    steering_sign,
+)
 from app.loop.field import FieldCommand, rotation_frequency_hz
 from app.rig import field_synthesis, start_orientation, twin_config
 from simulators.coil_output import AmplifierModel, SimulatedCoilOutput
@@ -57,6 +63,14 @@ def test_derivative_is_savitzky_golay_exact_on_a_parabola():
     for t in times:
         tilt = law.update((0.3 * t + 2.0 * t * t, 0.0), 0.0)
     assert -tilt[0] == pytest.approx(0.3 + 4.0 * times[-1], rel=1e-9)
+
+
+@pytest.mark.parametrize("period_s", [1 / 30, 1 / 143])
+def test_the_derivative_weights_are_scipys_savitzky_golay(period_s):
+    from scipy.signal import savgol_coeffs
+
+    scipys = savgol_coeffs(10, 2, deriv=1, delta=period_s, pos=9, use="dot")
+    assert newest_slope_weights(10, 2, period_s) == pytest.approx(scipys, rel=1e-9, abs=1e-9)
 
 
 def test_the_error_is_averaged_over_one_rotation():
