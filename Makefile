@@ -8,7 +8,11 @@ CHROMIUM := /usr/lib/chromium/chromium
 
 .PHONY: setup run test test-split bench lint clean
 
+# The project's own bytecode, compiled once (pip compiles the dependencies'): without it every
+# process (the rig, the API, each report and CLI run) compiles what it imports, when
+# PYTHONDONTWRITEBYTECODE is set as it is on CI's machine: 0.5 s of the rig's start.
 setup: $(STAMP) $(CHROMIUM)
+	@$(BIN)/python -m compileall -q app drivers simulators
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
