@@ -18,7 +18,9 @@ head are hydrodynamically independent (no mutual interaction), as in the thesis.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Literal
 
 import numpy as np
@@ -121,19 +123,9 @@ def ellipsoid_drag(semi_axes_m: tuple[float, float, float], viscosity_pa_s: floa
     """
     scale = max(semi_axes_m)
     a2 = np.array(semi_axes_m, dtype=float) ** 2 / scale**2
-
-    def delta(lam: float) -> float:
-        return float(np.sqrt(np.prod(a2 + lam)))
-
-    def integral(f: object) -> float:
-        value, _ = integrate.quad(f, 0.0, np.inf, epsabs=0.0, epsrel=1e-12, limit=200)
-        return float(value)
-
-    chi0 = integral(lambda lam: 1.0 / delta(lam)) / scale
-    alpha = (
-        np.array([integral(lambda lam, ai=ai: 1.0 / ((ai + lam) * delta(lam))) for ai in a2])
-        / scale**3
-    )
+    chi0_scaled, alpha_scaled = _jeffery_integrals(tuple(float(a) for a in a2))
+    chi0 = chi0_scaled / scale
+    alpha = np.array(alpha_scaled) / scale**3
     a2_si = a2 * scale**2
     mu = viscosity_pa_s
     translational = 16.0 * math.pi * mu / (chi0 + a2_si * alpha)
@@ -148,6 +140,25 @@ def ellipsoid_drag(semi_axes_m: tuple[float, float, float], viscosity_pa_s: floa
         ]
     )
     return EllipsoidDrag(translational, rotational)
+
+
+@lru_cache(maxsize=256)
+def _jeffery_integrals(a2: tuple[float, ...]) -> tuple[float, tuple[float, ...]]:
+    """χ0 and α_i for squared semi-axes scaled to the largest: they depend on the shape alone,
+    and every twin built (a rig, a report, each pose a test renders) asks for its head's, at
+    about 15 ms for the four integrals."""
+
+    def delta(lam: float) -> float:
+        return math.sqrt(a2[0] + lam) * math.sqrt(a2[1] + lam) * math.sqrt(a2[2] + lam)
+
+    def integral(f: Callable[[float], float]) -> float:
+        value, _ = integrate.quad(f, 0.0, np.inf, epsabs=0.0, epsrel=1e-12, limit=200)
+        return float(value)
+
+    def alpha(ai: float) -> float:
+        return integral(lambda lam: 1.0 / ((ai + lam) * delta(lam)))
+
+    return integral(lambda lam: 1.0 / delta(lam)), tuple(alpha(ai) for ai in a2)
 
 
 def shift_resistance(resistance_about_c: Matrix, c_minus_o_m: NDArray[np.float64]) -> Matrix:
