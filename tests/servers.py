@@ -80,7 +80,7 @@ def start_server(
             pass
         if server.poll() is not None:
             raise AssertionError(server.log_path.read_text())
-        time.sleep(0.2)
+        time.sleep(0.05)
     server.kill()
     raise AssertionError(f"the server did not come up: {server.log_path.read_text()}")
 

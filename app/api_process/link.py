@@ -34,7 +34,10 @@ from app.protocol import (
 )
 
 log = logging.getLogger(__name__)
-RECONNECT_S = 0.5
+RECONNECT_S = 0.5  # after the rig's connection is lost
+# While the rig starts: a refused connect to its Unix socket costs microseconds, so it is tried
+# often, and the API answers for the rig as soon as the rig listens (not up to 0.5 s later).
+CONNECT_RETRY_S = 0.05
 RECENT_FRAMES = 64  # telemetry kept by frame number, for the overlay of a late video frame
 REQUEST_TIMEOUT_S = 10.0
 
@@ -117,7 +120,7 @@ class RigLink:
                 handshake = await asyncio.to_thread(connect, self.path, "api")
             except (OSError, RigError) as error:
                 log.debug("the rig does not answer at %s: %s", self.path, error)
-                await asyncio.sleep(RECONNECT_S)
+                await asyncio.sleep(CONNECT_RETRY_S)
                 continue
             reader, writer = await asyncio.open_unix_connection(sock=handshake.sock)
             self._welcome(handshake.welcome, handshake.ring_fd)
