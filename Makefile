@@ -10,7 +10,7 @@ CHROMIUM := /usr/lib/chromium/chromium
 
 # The project's own bytecode, compiled once (pip compiles the dependencies'): without it every
 # process (the rig, the API, each report and CLI run) compiles what it imports, when
-# PYTHONDONTWRITEBYTECODE is set as it is on CI's machine: 0.5 s of the rig's start.
+# PYTHONDONTWRITEBYTECODE is set as it is on this machine: 0.5 s of the rig's 2.3 s of imports.
 setup: $(STAMP) $(CHROMIUM)
 	@$(BIN)/python -m compileall -q app drivers simulators
 

@@ -39,8 +39,8 @@ MAX_AVERAGE_S = 2.0  # the rotation average spans at most this (a rotation at â‰
 def newest_slope_weights(samples: int, order: int, period_s: float) -> np.ndarray:
     """Savitzkyâ€“Golay weights w: w @ (the last `samples` values, oldest first) is the slope at
     the newest of the least-squares polynomial of `order` through them, per second. (What
-    scipy.signal.savgol_coeffs(..., deriv=1, pos=samples - 1, use="dot") gives; scipy.signal
-    took 0.6 s of the rig's start to import.)"""
+    scipy.signal.savgol_coeffs(..., deriv=1, pos=samples - 1, use="dot") gives; scipy.signal,
+    with the scipy.stats it imports, took 0.75 s of the rig's imports.)"""
     t_s = (np.arange(samples) - (samples - 1)) * period_s  # the newest at t = 0
     weights: np.ndarray = np.linalg.pinv(np.vander(t_s, order + 1, increasing=True))[1]
     return weights

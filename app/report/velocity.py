@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import stdtrit  # Student's t quantile: scipy.stats costs 1 s to import
+from scipy.special import stdtrit  # Student's t quantile: scipy.stats takes 0.9 s to import
 
 FloatArray = NDArray[np.float64]
 MIN_BLOCK_S = 0.5

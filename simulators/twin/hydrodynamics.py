@@ -145,8 +145,8 @@ def ellipsoid_drag(semi_axes_m: tuple[float, float, float], viscosity_pa_s: floa
 @lru_cache(maxsize=256)
 def _jeffery_integrals(a2: tuple[float, ...]) -> tuple[float, tuple[float, ...]]:
     """χ0 and α_i for squared semi-axes scaled to the largest: they depend on the shape alone,
-    and every twin built (a rig, a report, each pose a test renders) asks for its head's, at
-    about 15 ms for the four integrals."""
+    and every twin built (a rig, a report, each pose a test renders) asks for its head's twice,
+    at 5–17 ms for the four integrals, by shape."""
 
     def delta(lam: float) -> float:
         return math.sqrt(a2[0] + lam) * math.sqrt(a2[1] + lam) * math.sqrt(a2[2] + lam)
