@@ -20,6 +20,7 @@ from hypothesis import settings
 
 from simulators.daqmx_grpc.device import PCIE_6738, SimulatedDaqmx
 from simulators.daqmx_grpc.server import DaqmxServer
+from tests.wheel import build_wheel
 
 settings.register_profile("default", derandomize=True, deadline=None)
 settings.register_profile("explore", max_examples=500, deadline=None)
@@ -38,6 +39,12 @@ def server(daqmx):
     server = DaqmxServer(daqmx).start()
     yield server
     server.stop()
+
+
+@pytest.fixture(scope="session")
+def wheel(tmp_path_factory) -> Path:
+    """This checkout's wheel, built once for the tests that install it."""
+    return build_wheel(tmp_path_factory.mktemp("wheel"))
 
 
 TESTS = Path(__file__).resolve().parent

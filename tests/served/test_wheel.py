@@ -3,7 +3,7 @@ that is not the repository: the presets are package data, the same files as the 
 reachable by name; `serve --config thesis-rig` serves the panel, the docs and the API; a
 campaign and a sweep run by name.
 
-The wheel is built from this checkout (setuptools, no build isolation: nothing fetched) and
+The wheel is this checkout's (`tests.wheel`: setuptools, no build isolation, nothing fetched),
 installed with its own files only; its dependencies come from the project's environment, put
 on the new one's path by a .pth file, so that the test measures the wheel, not an install."""
 
@@ -24,14 +24,10 @@ SITE_PACKAGES = Path(sysconfig.get_paths()["purelib"])  # the project's environm
 
 
 @pytest.fixture(scope="module")
-def installed(tmp_path_factory) -> Path:
+def installed(wheel, tmp_path_factory) -> Path:
     """The fresh environment's directory, with the wheel installed."""
-    root = tmp_path_factory.mktemp("wheel")
+    venv = tmp_path_factory.mktemp("installed") / "venv"
     pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
-    build = [*pip, "wheel", "--no-deps", "--no-build-isolation", "-w", str(root / "dist")]
-    subprocess.run([*build, str(REPO)], check=True, timeout=300, cwd=root)
-    (wheel,) = (root / "dist").glob("helixlab-*.whl")
-    venv = root / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
     python = venv / "bin" / "python"
     subprocess.run([*pip, "--python", str(python), "install", "--no-deps", str(wheel)], check=True)

@@ -51,9 +51,7 @@ def python(*arguments: str, cwd: Path = ROOT) -> str:
     return done.stdout
 
 
-def test_a_wheel_carries_the_panel_and_an_installed_copy_finds_it(tmp_path):
-    python("-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(tmp_path), str(ROOT))
-    (wheel,) = tmp_path.glob("helixlab-*.whl")
+def test_a_wheel_carries_the_panel_and_an_installed_copy_finds_it(wheel, tmp_path):
     names = set(zipfile.ZipFile(wheel).namelist())
     expected = {str(p.relative_to(ROOT)) for p in WEB.rglob("*") if p.is_file()}
     assert expected <= names
