@@ -7,6 +7,7 @@ import os
 import socket
 import stat
 import struct
+import tempfile
 
 import numpy as np
 import pytest
@@ -30,8 +31,17 @@ from app.rig_process.host import RigHost
 
 @pytest.fixture(scope="module")
 def rig(tmp_path_factory):
-    with RigHost(RigConfig(), tmp_path_factory.mktemp("protocol"), virtual_time=True) as host:
-        yield host
+    """A rig whose socket is in a runtime directory of its own, in /tmp (which `nobody` can
+    cross): a test here opens it to other users for a moment, which would refuse every other
+    helixlab this user starts meanwhile (`make run`, a test beside it)."""
+    with (
+        tempfile.TemporaryDirectory(prefix="helixlab-protocol-") as runtime,
+        pytest.MonkeyPatch.context() as patch,
+    ):
+        patch.setenv("HELIXLAB_RUNTIME_DIR", runtime)
+        data_root = tmp_path_factory.mktemp("protocol")
+        with RigHost(RigConfig(), data_root, virtual_time=True) as host:
+            yield host
 
 
 def raw(rig, message: dict) -> dict | None:
