@@ -44,7 +44,8 @@ def _velocity(
     time_s: np.ndarray, x_mm: np.ndarray, rotation_hz: np.ndarray, start: int, stop: int
 ) -> Velocity | str:
     rates = rotation_hz[start:stop]
-    return window_velocity(time_s[start:stop], x_mm[start:stop], float(np.median(rates)))
+    rate_hz = float(np.median(rates)) if len(rates) else 0.0  # none yet: a mode just begun
+    return window_velocity(time_s[start:stop], x_mm[start:stop], rate_hz)
 
 
 def _stretch_start(mode: np.ndarray, end: int) -> int:

@@ -91,3 +91,14 @@ def test_too_short_a_window_says_why_and_outside_hovering_there_is_nothing(acous
     assert "shorter than 4 blocks" in live["velocity"]["why_not"]
     idle = [(0.0, 5.0, 0.0, "IDLE"), (0.033, 5.0, 0.0, "IDLE")]
     assert numbers(idle, config) == {}
+
+
+def test_the_first_frames_of_a_mode_say_there_are_none_yet(acoustic_run):
+    """A window with no frame in it yet (ACOUSTIC just on, its first block skipped) is said in
+    words, not computed from an empty slice (numpy's RuntimeWarning is an error here)."""
+    config, snapshots, _ = acoustic_run
+    live = numbers(frames_of(snapshots[: round(6 * FPS) + 1]), config)
+    assert live["mode"] == "ACOUSTIC"
+    assert live["velocity"]["why_not"] == "no frames"
+    assert live["acoustic"]["during"]["why_not"] == "no frames"
+    assert live["acoustic"]["before"]["mean_mm_s"] is not None  # six seconds of START
