@@ -11,6 +11,8 @@ anyone else, and nothing a client does reaches the rig's process.
 from __future__ import annotations
 
 import asyncio
+import contextlib
+from collections.abc import AsyncIterator
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect, status
 
@@ -68,6 +70,30 @@ async def _next(ready: asyncio.Event) -> None:
     ready.clear()
 
 
+@contextlib.asynccontextmanager
+async def _watched(websocket: WebSocket, ready: asyncio.Event) -> AsyncIterator[asyncio.Event]:
+    """An event set once the client has gone: it closed, or the server is stopping (uvicorn
+    tells only a handler that receives, and clients send these sockets nothing). `ready` is set
+    then too, so that a handler waiting for something to send ends at once, rather than being
+    cancelled (an ERROR and its traceback in the journal) when the shutdown's grace is over."""
+    gone = asyncio.Event()
+
+    async def watch() -> None:
+        with contextlib.suppress(WebSocketDisconnect, RuntimeError):
+            while (await websocket.receive())["type"] != "websocket.disconnect":
+                pass  # anything a client sends is ignored
+        gone.set()
+        ready.set()
+
+    watcher = asyncio.create_task(watch())
+    try:
+        yield gone
+    finally:
+        watcher.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await watcher
+
+
 @router.websocket("/telemetry")
 async def telemetry(websocket: WebSocket) -> None:
     """Every event, and the snapshot of one frame in `every` (1–3600), at most `max_fps` a
@@ -79,13 +105,14 @@ async def telemetry(websocket: WebSocket) -> None:
         return
     client = api.link.attach(every, max_fps)
     try:
-        while True:
-            await _next(client.ready)
-            while client.events:
-                await websocket.send_text(client.events.popleft())
-            snapshot, client.latest = client.latest, None
-            if snapshot is not None:
-                await websocket.send_text(snapshot)
+        async with _watched(websocket, client.ready) as gone:
+            while not gone.is_set():
+                await _next(client.ready)
+                while client.events:
+                    await websocket.send_text(client.events.popleft())
+                snapshot, client.latest = client.latest, None
+                if snapshot is not None:
+                    await websocket.send_text(snapshot)
     except (WebSocketDisconnect, RuntimeError):
         pass
     finally:
@@ -104,11 +131,12 @@ async def video(websocket: WebSocket, overlay_on: bool = False) -> None:
         return
     client = hub.attach(overlay_on, every)
     try:
-        while True:
-            await _next(client.ready)
-            message, client.latest = client.latest, None
-            if message is not None:
-                await websocket.send_bytes(message)
+        async with _watched(websocket, client.ready) as gone:
+            while not gone.is_set():
+                await _next(client.ready)
+                message, client.latest = client.latest, None
+                if message is not None:
+                    await websocket.send_bytes(message)
     except (WebSocketDisconnect, RuntimeError):
         pass
     finally:

@@ -1,7 +1,9 @@
 """`helixlab serve` as a process: killed with -9 mid-run it loses only the last moments; the next
 start marks the run interrupted. SIGTERM closes the run properly."""
 
+import asyncio
 import base64
+import contextlib
 import csv
 import json
 import os
@@ -14,6 +16,8 @@ from datetime import UTC, datetime
 import cv2
 import httpx
 import pytest
+from websockets.asyncio.client import connect
+from websockets.exceptions import ConnectionClosed
 
 from app.client import Client, ClientError
 from tests.console import HELIXLAB
@@ -115,6 +119,30 @@ def test_sigterm_in_acoustic_with_a_stalled_client_switches_off_first_and_exits(
     last = json.loads(events[-1])
     assert (last["kind"], last["previous"], last["mode"]) == ("mode", "ACOUSTIC", "IDLE")
     assert last["reason"] == "signal SIGTERM: outputs off first"  # IDLE: all outputs off
+
+
+def test_an_orderly_stop_closes_a_panels_open_sockets_and_logs_no_error(tmp_path, port):
+    """A panel's two sockets, open when the server is stopped: uvicorn's shutdown closes them
+    (1012, service restart), and their handlers end with them rather than being cancelled
+    once the clients' grace is over, an ERROR and a traceback in the journal."""
+    server = start_server(tmp_path, port, virtual_time=False)
+    base = f"ws://127.0.0.1:{port}/api/v1/ws"
+
+    async def close_codes() -> list[int | None]:
+        async with connect(f"{base}/telemetry") as telemetry, connect(f"{base}/video") as video:
+            await telemetry.recv()
+            await video.recv()  # both flowing
+            server.send_signal(signal.SIGTERM)
+            for ws in (telemetry, video):
+                with contextlib.suppress(ConnectionClosed):
+                    while True:
+                        await asyncio.wait_for(ws.recv(), timeout=10)
+            return [telemetry.close_code, video.close_code]
+
+    assert asyncio.run(close_codes()) == [1012, 1012]
+    assert server.wait(timeout=30) == 0
+    errors = [line for line in server.log_path.read_text().splitlines() if "ERROR" in line]
+    assert errors == []
 
 
 def test_serving_beyond_loopback_needs_tokens(tmp_path):
