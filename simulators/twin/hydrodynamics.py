@@ -18,14 +18,12 @@ head are hydrodynamically independent (no mutual interaction), as in the thesis.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import integrate
+from scipy import special
 
 from simulators.twin.geometry import Head, Helix, Swimmer
 
@@ -115,50 +113,31 @@ class EllipsoidDrag:
     rotational: NDArray[np.float64]
 
 
+CYCLIC = ((0, 1, 2), (1, 2, 0), (2, 0, 1))  # each axis i with the other two, j and k
+
+
 def ellipsoid_drag(semi_axes_m: tuple[float, float, float], viscosity_pa_s: float) -> EllipsoidDrag:
     """Exact Stokes drag of an ellipsoid along and about its principal axes (Jeffery 1922).
 
     With Δ(λ) = √Π(a_i² + λ), χ0 = ∫dλ/Δ and α_i = ∫dλ/((a_i² + λ)Δ) over [0, ∞):
     F_i = 16πμ U_i / (χ0 + a_i² α_i) and T_1 = 16πμ (a_2² + a_3²) Ω_1 / (3 (a_2² α_2 + a_3² α_3)).
+    The integrals are Carlson's symmetric elliptic ones (DLMF 19.16.1, 19.16.5), in closed form:
+    χ0 = 2 R_F(a_1², a_2², a_3²) and α_i = (2/3) R_D(a_j², a_k², a_i²).
     """
-    scale = max(semi_axes_m)
-    a2 = np.array(semi_axes_m, dtype=float) ** 2 / scale**2
-    chi0_scaled, alpha_scaled = _jeffery_integrals(tuple(float(a) for a in a2))
-    chi0 = chi0_scaled / scale
-    alpha = np.array(alpha_scaled) / scale**3
-    a2_si = a2 * scale**2
+    a2 = np.array(semi_axes_m, dtype=float) ** 2
+    chi0 = 2.0 * float(special.elliprf(*a2))
+    alpha = np.array(
+        [2.0 / 3.0 * float(special.elliprd(a2[j], a2[k], a2[i])) for i, j, k in CYCLIC]
+    )
     mu = viscosity_pa_s
-    translational = 16.0 * math.pi * mu / (chi0 + a2_si * alpha)
+    translational = 16.0 * math.pi * mu / (chi0 + a2 * alpha)
     rotational = np.array(
         [
-            16.0
-            * math.pi
-            * mu
-            * (a2_si[j] + a2_si[k])
-            / (3.0 * (a2_si[j] * alpha[j] + a2_si[k] * alpha[k]))
-            for j, k in ((1, 2), (2, 0), (0, 1))
+            16.0 * math.pi * mu * (a2[j] + a2[k]) / (3.0 * (a2[j] * alpha[j] + a2[k] * alpha[k]))
+            for _, j, k in CYCLIC
         ]
     )
     return EllipsoidDrag(translational, rotational)
-
-
-@lru_cache(maxsize=256)
-def _jeffery_integrals(a2: tuple[float, ...]) -> tuple[float, tuple[float, ...]]:
-    """χ0 and α_i for squared semi-axes scaled to the largest: they depend on the shape alone,
-    and every twin built (a rig, a report, each pose a test renders) asks for its head's twice,
-    at 5–17 ms for the four integrals, by shape."""
-
-    def delta(lam: float) -> float:
-        return math.sqrt(a2[0] + lam) * math.sqrt(a2[1] + lam) * math.sqrt(a2[2] + lam)
-
-    def integral(f: Callable[[float], float]) -> float:
-        value, _ = integrate.quad(f, 0.0, np.inf, epsabs=0.0, epsrel=1e-12, limit=200)
-        return float(value)
-
-    def alpha(ai: float) -> float:
-        return integral(lambda lam: 1.0 / ((ai + lam) * delta(lam)))
-
-    return integral(lambda lam: 1.0 / delta(lam)), tuple(alpha(ai) for ai in a2)
 
 
 def shift_resistance(resistance_about_c: Matrix, c_minus_o_m: NDArray[np.float64]) -> Matrix:

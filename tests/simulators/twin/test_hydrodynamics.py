@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy import integrate
 
 from simulators.twin.geometry import Helix, Swimmer
 from simulators.twin.hydrodynamics import (
@@ -110,6 +111,31 @@ def test_prolate_spheroid_drag_matches_chwang_and_wu(aspect):
     drag = ellipsoid_drag((a, b, b), MU)
     np.testing.assert_allclose(drag.translational, [axial, transverse, transverse], rtol=1e-8)
     np.testing.assert_allclose(drag.rotational, [spin, tumble, tumble], rtol=1e-8)
+
+
+def test_a_triaxial_ellipsoids_drag_is_jefferys_integrals_done_numerically():
+    """No closed form to compare with here: Jeffery's integrals by adaptive quadrature, over
+    the semi-axes in units of the largest (χ0 scales as 1/length, α_i as 1/length³)."""
+    semi_axes_m = (0.9e-3, 0.4e-3, 0.15e-3)
+    scale_m = max(semi_axes_m)
+    unit_a2 = (np.array(semi_axes_m) / scale_m) ** 2
+
+    def integral(power_of: int | None) -> float:
+        def f(lam: float) -> float:
+            delta = math.sqrt(np.prod(unit_a2 + lam))
+            return 1.0 / (delta if power_of is None else (unit_a2[power_of] + lam) * delta)
+
+        return integrate.quad(f, 0.0, np.inf, epsabs=0.0, epsrel=1e-12, limit=200)[0]
+
+    chi0 = integral(None) / scale_m
+    alpha = np.array([integral(i) for i in range(3)]) / scale_m**3
+    a2 = unit_a2 * scale_m**2
+    drag = ellipsoid_drag(semi_axes_m, MU)
+    translational = 16 * math.pi * MU / (chi0 + a2 * alpha)
+    np.testing.assert_allclose(drag.translational, translational, rtol=1e-9)
+    j, k = [1, 2, 0], [2, 0, 1]
+    rotational = 16 * math.pi * MU * (a2[j] + a2[k]) / (3 * (a2[j] * alpha[j] + a2[k] * alpha[k]))
+    np.testing.assert_allclose(drag.rotational, rotational, rtol=1e-9)
 
 
 def test_shifting_the_reference_point_matches_integrating_about_it():
