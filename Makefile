@@ -37,7 +37,7 @@ run: setup
 test: setup
 	$(BIN)/python -m pytest
 
-# The same tests in about 15 minutes instead of 23 (README, quick start): the wall-clock ones
+# The same tests in about 15 minutes instead of 21 (README, quick start): the wall-clock ones
 # (marked realtime) one at a time at normal priority; the others beside them at nice 19 in two
 # pytest-xdist workers, taking the CPU the first leave; their report is printed at the end.
 # Not the default: beside the others, a wall-clock test missed in each of its two runs on clean clones.
