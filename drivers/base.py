@@ -217,6 +217,10 @@ class CoilBringUp:
     watchdog_armed: bool
     ready_line: str  # the amplifiers' Ready output, read at every check; "" not wired
     gate_line: str = ""  # the ultrasound's gate, held with Enable; "" not wired
+    # what the card does by itself to the set-points, as tried at start: "" where not tried
+    # (no card), else "0 V" or why not ("not supported by the PCIe-6738: ...")
+    idle_output: str = ""  # when the stream stops: AO idle output behaviour 0 V
+    watchdog_expiry_output: str = ""  # when the watchdog expires: AO expiration states 0 V
 
 
 # --- function generator -----------------------------------------------------------------

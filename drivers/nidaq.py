@@ -52,11 +52,17 @@ import nidaqmx
 import nidaqmx.errors
 import nidaqmx.system
 import numpy as np
-from nidaqmx.constants import AcquisitionType, Level, RegenerationMode
+from nidaqmx.constants import (
+    AcquisitionType,
+    AOIdleOutputBehavior,
+    Level,
+    RegenerationMode,
+    WatchdogAOExpirState,
+)
 from nidaqmx.error_codes import DAQmxErrors
 from nidaqmx.stream_readers import DigitalMultiChannelReader
 from nidaqmx.stream_writers import AnalogMultiChannelWriter
-from nidaqmx.system.watchdog import DOExpirationState, WatchdogTask
+from nidaqmx.system.watchdog import AOExpirationState, DOExpirationState, WatchdogTask
 from numpy.typing import NDArray
 
 from drivers.base import (
@@ -150,15 +156,16 @@ def make_safe_on_demand(
     the channels; each tried whatever the other did. Where a fresh task cannot write (a gRPC
     device server keeps a killed client's task, its channels reserved), the device is reset
     (every task aborted, outputs at 0 V, lines no longer driven). What was done, in words;
-    ValueError if the connection to a device server is closed."""
+    ValueError if the connection to a device server is closed. (A reset alone is not enough:
+    NI's AO Series cards keep generating the voltage last set through a reset, so 0 V is
+    written again after it.)"""
     done, failed = [], []
     if lines:
         try:
             write_lines(task_factory, lines, False)
             done.append(f"lines low ({', '.join(lines)}: Enable, the gate)")
         except nidaqmx.errors.Error as error:
-            code = getattr(error, "error_code", None)
-            if code == DAQmxErrors.WRITE_FAILED_BECAUSE_WATCHDOG_EXPIRED:
+            if _expired(error):
                 done.append(f"lines low already (the card's watchdog expired: {', '.join(lines)})")
             else:
                 failed.append(str(error).splitlines()[0])
@@ -166,14 +173,28 @@ def make_safe_on_demand(
         write_zero_volts(task_factory, channels, range_v)
         done.append(f"0 V written on {', '.join(channels)}")
     except nidaqmx.errors.Error as error:
-        failed.append(str(error).splitlines()[0])
+        if _expired(error):  # the card's watchdog holds them at their expiration state, 0 V
+            done.append(f"0 V already (the card's watchdog expired: {', '.join(channels)})")
+        else:
+            failed.append(str(error).splitlines()[0])
     if not failed:
         return ", then ".join(done)
     try:
         reset_device(device, grpc_options)
+        write_zero_volts(task_factory, channels, range_v)
     except nidaqmx.errors.Error as error:
-        return f"COULD NOT make {device} safe: {failed[0]}; reset: {error}"
-    return f"{device} reset to 0 V and its lines low (a fresh task could not write: {failed[0]})"
+        return f"COULD NOT make {device} safe: {failed[0]}; reset, then 0 V: {error}"
+    return (
+        f"{device} reset (its lines no longer driven: lines low through the wiring's "
+        f"pull-downs), then 0 V written (a fresh task could not write before: {failed[0]})"
+    )
+
+
+def _expired(error: nidaqmx.errors.Error) -> bool:
+    """A write refused because the card's watchdog holds the channel at its expiry state."""
+    return bool(
+        getattr(error, "error_code", None) == DAQmxErrors.WRITE_FAILED_BECAUSE_WATCHDOG_EXPIRED
+    )
 
 
 class EnableLine:
@@ -207,10 +228,12 @@ class EnableLine:
         self._thread: threading.Thread | None = None
         self.watchdog = False
         self.lapsed: str | None = None  # why the timer could no longer be reset
+        self.expiry_output = ""  # what the timer does to the set-points: "0 V", or why not
 
-    def enable(self) -> None:
-        """The lines' task made, the watchdog armed, then the lines high (a crash in between
-        leaves them low)."""
+    def enable(self, ao_channels: Sequence[str] = ()) -> None:
+        """The lines' task made, the watchdog armed (the lines low on expiry, and where the
+        card's watchdog covers analog outputs `ao_channels` at 0 V too), then the lines high (a
+        crash in between leaves them low)."""
         self._task = self._task_factory()
         for line in self.lines:
             self._task.do_channels.add_do_chan(line)
@@ -224,6 +247,11 @@ class EnableLine:
             self._watchdog = watchdog
             watchdog.cfg_watchdog_do_expir_states(
                 [DOExpirationState(line, Level.LOW) for line in self.lines]
+            )
+            self.expiry_output = tried(
+                lambda: watchdog.cfg_watchdog_ao_expir_states(
+                    [AOExpirationState(c, 0.0, WatchdogAOExpirState.VOLTAGE) for c in ao_channels]
+                )
             )
             watchdog.start()
             self.watchdog = True
@@ -289,6 +317,17 @@ class EnableLine:
         if watchdog is not None:
             with contextlib.suppress(nidaqmx.errors.Error, ValueError):
                 watchdog.close()
+
+
+def tried(configure: Callable[[], None]) -> str:
+    """ "0 V" if the card took a setting that puts its outputs at 0 V by itself, else why not
+    (the card has no such property: not every model has them, and the driver asks rather than
+    assumes)."""
+    try:
+        configure()
+    except nidaqmx.errors.DaqError as error:
+        return f"not supported: {str(error).splitlines()[0]} (error {error.error_code})"
+    return "0 V"
 
 
 class StreamStalledError(Exception):
@@ -426,6 +465,7 @@ class NidaqCoilOutput:
         self._proved_generated = 0  # ... when the chain was last proved alive
         self._engine_generated: int | None = None  # ... when the engine last spoke (None: not yet)
         self._deadman_end: int | None = None  # tripped: the sample by which the ramp has played
+        self.idle_output = ""  # what the card holds once the stream stops, as tried at start
 
     @property
     def buffer_samples(self) -> int:
@@ -467,6 +507,10 @@ class NidaqCoilOutput:
                 sample_mode=AcquisitionType.CONTINUOUS,
                 samps_per_chan=self.buffer_samples,
             )
+            self.idle_output = tried(
+                lambda: setattr(task.ao_channels.all, "ao_idle_output_behavior",
+                                AOIdleOutputBehavior.ZERO_VOLTS)
+            )  # fmt: skip
             self.rate_hz = task.timing.samp_clk_rate  # the divider's rate, not the one asked
             task.out_stream.regen_mode = RegenerationMode.DONT_ALLOW_REGENERATION
             task.out_stream.output_buf_size = self.buffer_samples
@@ -477,7 +521,7 @@ class NidaqCoilOutput:
             while self._next_sample < self.lead_samples:  # the lead, before the clock starts
                 self._writer.write_many_sample(self._next_chunk(), timeout=self._timeout_s)
             if self.enable_line is not None:  # before the clock: the set-points are still 0 V
-                self.enable_line.enable()
+                self.enable_line.enable(self.physical_channels)
             task.start()
         except nidaqmx.errors.Error as error:
             self._fail(error)
@@ -558,6 +602,7 @@ class NidaqCoilOutput:
             self.onboard_samples, self.lead_samples, self.chunk_samples, self.update_latency_s,
             "" if line is None else line.line, line is not None and line.watchdog,
             "" if self.ready_lines is None else self.ready_lines.line, self.gate_line,
+            self.idle_output, "" if line is None else line.expiry_output,
         )  # fmt: skip
 
     def stop(self) -> None:

@@ -19,7 +19,14 @@ import numpy as np
 from app.config import RigConfig
 from app.hardware_chain import hardware_chain, refusal
 from app.rig import assemble, make_camera, make_coil_output, open_generator
-from drivers.base import Camera, CameraSettings, CoilOutput, FunctionGenerator, InstrumentError
+from drivers.base import (
+    Camera,
+    CameraSettings,
+    CoilBringUp,
+    CoilOutput,
+    FunctionGenerator,
+    InstrumentError,
+)
 
 Verdict = Literal["pass", "warn", "fail"]
 MAX_FRAMES_TO_COIL = 2.0  # frame → coil within two frame periods: one to see, one to act
@@ -166,6 +173,7 @@ def _coils(coils: CoilOutput, config: RigConfig) -> Iterator[Finding]:
         f"{said}; over {MAX_FRAMES_TO_COIL:g}: shorten [daq] chunk_ms and lead_ms",
     )  # fmt: skip
     yield _watchdog(up.enable_line, up.watchdog_armed, config.coils.simulated)
+    yield from _outputs_left(up)
     yield _judged(
         "coils", "Ready line", up.ready_line or None, bool(up.ready_line) or config.coils.simulated,
         "read at every check" if up.ready_line else "not wired (simulated)",
@@ -188,6 +196,20 @@ def _watchdog(line: str, armed: bool, simulated: bool) -> Finding:
         "the card has no watchdog timer: only software drops the line",
         bad="warn" if simulated else "fail",
     )  # fmt: skip
+
+
+def _outputs_left(up: CoilBringUp) -> Iterator[Finding]:
+    """What the card leaves on the set-points by itself, as the driver tried it at start (not
+    every model can: the amplifiers' Enable is what the safety rests on)."""
+    held = "the set-points hold their last value; Enable low is what disables the amplifiers"
+    for item, tried, when in (
+        ("AO idle output", up.idle_output, "once the stream stops"),
+        ("AO watchdog expiration states", up.watchdog_expiry_output, "on the watchdog's expiry"),
+    ):
+        if tried:
+            yield _judged(
+                "coils", item, tried, tried == "0 V", f"0 V {when}", f"{tried}: {held} {when}"
+            )
 
 
 def _generator(generator: FunctionGenerator, config: RigConfig) -> Iterator[Finding]:

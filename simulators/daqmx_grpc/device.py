@@ -12,8 +12,9 @@ timebase over the nearest whole divisor (read it back); and a running generation
 onboard FIFO full from the host buffer (NI's default transfer condition, "onboard memory not
 full"), so what a writer has written and the card not yet played can be host buffer + FIFO. A
 write larger than the free space streams in as the FIFO drains. Stopping a task applies each
-channel's idle output behaviour (0 V, or the value in force); resetting a device stops its tasks
-and sets its outputs to 0 V.
+channel's idle output behaviour where the device has that property (0 V, or the value in force),
+else the value in force; resetting a device stops its tasks and, on an M Series card, sets its
+outputs to 0 V (an AO Series card keeps generating the voltage last set).
 
 Time is the simulation's: a `WallTime` plays the samples out as the wall clock runs (a standalone
 server), a `SteppedTime` as the twin's time is advanced (`advance_to`), which waits a bounded
@@ -29,7 +30,23 @@ Resetting the device tri-states its lines: they read their pulls again. A
 device with a watchdog timer (the PCIe-6738, not the M Series PCI-6259) runs watchdog tasks:
 started, each must be reset within its timeout, else it expires and drives its lines to their
 expiration states; writes to those lines fail (-200678), and so does resetting it (-200644),
-until the expiration is cleared, the task cleared or the device reset.
+until the expiration is cleared, the task cleared or the device reset. A device whose watchdog
+covers analog outputs takes AO expiration states too: on expiry those channels' generation stops
+at the card's expiry time (its task fails with -200678) and they go to their states.
+
+What each model has, and where it is said (anything not documented is assumed the unsafe way,
+so a driver cannot come to rely on it):
+
+- AO after a device reset: NI-DAQmx Help, "Initialized States for Terminals and Output
+  Channels": on M Series the AO channels are set to 0 V; on AO Series devices NI-DAQmx "does
+  not alter the AO channels. They continue to generate the DC voltage you last set them to."
+  The PCIe-6738 is an analog-output device: assumed the AO Series' way.
+- The watchdog: the X Series user manual's "Watchdog Timer" section sets it "for all DIO and
+  PFI lines", and says nothing of AO; the cDAQ-9185/9189 user manual's (p. 1-33) adds "Analog
+  output, digital output, and counter output channels". The PCIe-6738: DIO only; AO expiration
+  states are refused with -200452 (Specified property is not supported by the device).
+- AO idle output behaviour (`AO.IdleOutputBehavior`): neither card's manual documents it:
+  refused with -200452; a generation that stops holds its last sample.
 """
 
 from __future__ import annotations
@@ -65,10 +82,12 @@ NUM_CHANNELS_MISMATCH = -200463
 WATCHDOG_TIMER_NOT_SUPPORTED = -200662
 WRITE_FAILED_BECAUSE_WATCHDOG_EXPIRED = -200678
 CANT_RESET_EXPIRED_WATCHDOG = -200644
+ATTRIBUTE_NOT_SUPPORTED_IN_TASK_CONTEXT = -200452
 
 # NI-DAQmx constants (nidaqmx.constants), likewise
 CONTINUOUS, FINITE = 10123, 10178
 ZERO_VOLTS, MAINTAIN_EXISTING_VALUE = 12526, 12528
+AO_EXPIRE_AS_VOLTAGE = 10322  # WatchdogAOExpirState.VOLTAGE
 ALLOW_REGENERATION, DONT_ALLOW_REGENERATION = 10097, 10158
 
 HISTORY_S = 30.0  # output history kept per channel, in simulated seconds
@@ -95,6 +114,9 @@ class DeviceModel:
     watchdog: bool  # a digital watchdog timer
     timebase_hz: float  # the sample clock is this over a whole divisor
     onboard_fifo_samples: int  # the AO FIFO, shared among the task's channels
+    reset_zeroes_ao: bool = True  # a device reset sets the AO channels to 0 V
+    ao_watchdog_states: bool = False  # the watchdog takes AO expiration states
+    ao_idle_behaviour: bool = False  # the AO.IdleOutputBehavior property exists
 
     def rate_hz(self, asked_hz: float) -> float:
         """The sample rate the clock divider makes of the one asked."""
@@ -103,7 +125,8 @@ class DeviceModel:
 
 # The M Series' FIFO is its data sheet's 8,191 samples; the same is assumed for the 6738 (the
 # driver reads the card's own, `output_onbrd_buf_size`, and check-rig reports it).
-PCIE_6738 = DeviceModel("PCIe-6738", 32, 10.0, 1.0e6, 16, True, 100e6, 8191)
+# What each has after a reset, in its watchdog and when idle: the module's docstring.
+PCIE_6738 = DeviceModel("PCIe-6738", 32, 10.0, 1.0e6, 16, True, 100e6, 8191, reset_zeroes_ao=False)
 PCI_6259 = DeviceModel("PCI-6259", 4, 10.0, 2.86e6, 32, False, 80e6, 8191)
 MODELS = {m.product: m for m in (PCIE_6738, PCI_6259)}
 
@@ -155,6 +178,7 @@ class Watchdog:
     device: str
     timeout_s: float
     states: dict[str, bool] = field(default_factory=dict)  # line → level on expiration
+    ao_states_v: dict[str, float] = field(default_factory=dict)  # AO channel → V on expiration
     running: bool = False
     reset_s: float = 0.0  # when it was last reset
     expired: bool = False
@@ -441,7 +465,8 @@ class SimulatedDaqmx:
                     del self.reserved[channel]
             for channel in [c for c in self.outputs if c.startswith(f"{device}/")]:
                 self.stuck_v.pop(channel, None)
-                self._set_output(channel, 0.0)
+                if self.devices[device].reset_zeroes_ao:
+                    self._set_output(channel, 0.0)
             for task in self.tasks.values():
                 if task.watchdog is not None and task.watchdog.device == device:
                     task.watchdog.running = task.watchdog.expired = False
@@ -549,6 +574,45 @@ class SimulatedDaqmx:
                 raise DaqmxError(INVALID_ATTRIBUTE_VALUE, "One expiration state per line.")
             watchdog.states.update(zip(chosen, levels, strict=True))
 
+    def configure_ao_expiration(
+        self, name: str, channels: str, volts: list[float], output_types: list[int]
+    ) -> None:
+        """AO expiration states, on a device whose watchdog covers analog outputs."""
+        with self._changed:
+            watchdog = self._watchdog(name)
+            if not self.device(watchdog.device).ao_watchdog_states:
+                raise DaqmxError(
+                    ATTRIBUTE_NOT_SUPPORTED_IN_TASK_CONTEXT,
+                    "Specified property is not supported by the device or is not applicable "
+                    f"to the task. Property: Watchdog AO expiration states. Device: "
+                    f"{watchdog.device} ({self.device(watchdog.device).product})",
+                )
+            chosen = self.physical_channels(channels)
+            if not len(chosen) == len(volts) == len(output_types):
+                raise DaqmxError(INVALID_ATTRIBUTE_VALUE, "One expiration state per channel.")
+            for channel, value_v, kind in zip(chosen, volts, output_types, strict=True):
+                range_v = self.device(channel.split("/")[0]).range_v
+                if "/ao" not in channel or kind != AO_EXPIRE_AS_VOLTAGE:
+                    raise DaqmxError(
+                        INVALID_ATTRIBUTE_VALUE, f"{channel}: voltage output channels only."
+                    )
+                if not (np.isfinite(value_v) and abs(value_v) <= range_v):
+                    raise DaqmxError(
+                        INVALID_ATTRIBUTE_VALUE, f"{channel}: {value_v} V is out of range."
+                    )
+                watchdog.ao_states_v[channel] = float(value_v)
+
+    def check_idle_behaviour(self, channel: Channel) -> None:
+        """-200452 on a device without the AO.IdleOutputBehavior property."""
+        device = channel.physical.split("/")[0]
+        if "/ao" in channel.physical and not self.device(device).ao_idle_behaviour:
+            raise DaqmxError(
+                ATTRIBUTE_NOT_SUPPORTED_IN_TASK_CONTEXT,
+                "Specified property is not supported by the device or is not applicable to "
+                f"the task. Property: AO.IdleOutputBehavior. Channel: {channel.physical} "
+                f"({self.device(device).product})",
+            )
+
     def reset_watchdog(self, name: str, clear_expiration: bool = False) -> None:
         with self._changed:
             watchdog = self._watchdog(name)
@@ -590,15 +654,18 @@ class SimulatedDaqmx:
             raise DaqmxError(INVALID_TASK, f"Task {name} is not a watchdog timer task.")
         return watchdog
 
-    def _expired_on(self, line: str) -> bool:
+    def _expired_on(self, channel: str) -> bool:
         return any(
-            t.watchdog is not None and t.watchdog.expired and line in t.watchdog.states
+            t.watchdog is not None
+            and t.watchdog.expired
+            and (channel in t.watchdog.states or channel in t.watchdog.ao_states_v)
             for t in self.tasks.values()
         )
 
     def _expire_watchdogs(self) -> None:
         """Every running watchdog not reset within its timeout has expired: its lines go to
-        their expiration states (done lazily, whenever the device is looked at)."""
+        their expiration states, and its AO channels' generation ends at the expiry and they
+        go to theirs (done lazily, whenever the device is looked at)."""
         now_s = self.clock.now_s()
         for task in self.tasks.values():
             watchdog = task.watchdog
@@ -606,9 +673,38 @@ class SimulatedDaqmx:
                 continue
             if now_s - watchdog.reset_s > watchdog.timeout_s:
                 watchdog.expired = True
-                watchdog.expired_at_s = watchdog.reset_s + watchdog.timeout_s
+                watchdog.expired_at_s = expired_at_s = watchdog.reset_s + watchdog.timeout_s
                 for line, level in watchdog.states.items():
                     self._set_line(line, level)
+                for channel, value_v in watchdog.ao_states_v.items():
+                    self._expire_output(channel, value_v, expired_at_s)
+
+    def _expire_output(self, channel: str, value_v: float, at_s: float) -> None:
+        """A generation on the channel plays up to the expiry and fails; the channel goes to
+        its expiration state then."""
+        for task in self.tasks.values():
+            if task.running and task.timed and any(c.physical == channel for c in task.channels):
+                self._play(task, at_s)
+                if task.error is None:
+                    task.error = DaqmxError(
+                        WRITE_FAILED_BECAUSE_WATCHDOG_EXPIRED,
+                        f"The generation stopped: the watchdog timer expired. Channel: {channel}",
+                    )
+                task.queued.clear()
+                task.queued_samples = 0
+        self._set_output(channel, value_v, at_s)
+
+    def _ao_expiry_s(self, task: Task) -> float | None:
+        """When a running watchdog covering one of the task's channels will expire, if not
+        reset: no sample after it may be played (None: no such watchdog)."""
+        physical = {c.physical for c in task.channels}
+        times = [
+            t.watchdog.reset_s + t.watchdog.timeout_s
+            for t in self.tasks.values()
+            if t.watchdog is not None and t.watchdog.running and not t.watchdog.expired
+            and physical & t.watchdog.ao_states_v.keys()
+        ]  # fmt: skip
+        return min(times) if times else None
 
     # --- writing ----------------------------------------------------------------------------
 
@@ -619,6 +715,14 @@ class SimulatedDaqmx:
         with self._changed:
             task = self.task(name)
             self._check_device(task)
+            self._expire_watchdogs()
+            expired = [c.physical for c in task.channels if self._expired_on(c.physical)]
+            if expired:
+                raise DaqmxError(
+                    WRITE_FAILED_BECAUSE_WATCHDOG_EXPIRED,
+                    f"Write failed, because the watchdog timer expired. Channel: {expired[0]}",
+                    0,
+                )
             if data.ndim != 2 or data.shape[1] != len(task.channels):
                 raise DaqmxError(
                     NUM_CHANNELS_MISMATCH,
@@ -792,6 +896,11 @@ class SimulatedDaqmx:
         not yet allowed: a lockstep advance waits for the writer)."""
         if task.rate_hz is None or not task.running or task.error is not None:
             return
+        expiry_s = self._ao_expiry_s(task)
+        if expiry_s is not None and until_s > expiry_s:  # the card's timer runs out first
+            self._play(task, expiry_s, allow_underflow)
+            self._expire_watchdogs()
+            return
         device = task.device
         if DeviceFault.TIMEOUT in self.faults.get(device, ()):
             task.start_s = until_s - task.generated / task.rate_hz  # its clock has stopped
@@ -867,15 +976,16 @@ class SimulatedDaqmx:
         for listener in self.listeners:
             listener(physical, first_s, rate_hz, block)
 
-    def _set_output(self, channel: str, value_v: float) -> None:
+    def _set_output(self, channel: str, value_v: float, at_s: float | None = None) -> None:
         value_v = self.stuck_v.get(channel, value_v)
         if self.outputs.get(channel) == value_v:
             return
+        at_s = self.clock.now_s() if at_s is None else at_s
         self.outputs[channel] = value_v
         block = np.array([[value_v]])
-        self.history.setdefault(channel, deque()).append((self.clock.now_s(), 0.0, block[:, 0]))
+        self.history.setdefault(channel, deque()).append((at_s, 0.0, block[:, 0]))
         for listener in self.listeners:
-            listener([channel], self.clock.now_s(), 0.0, block)
+            listener([channel], at_s, 0.0, block)
 
     def output(self, channel: str) -> float:
         """The channel's output now (V)."""

@@ -280,6 +280,8 @@ class DaqmxServicer(nidaqmx_pb2_grpc.NiDAQmxServicer):  # type: ignore[misc]
     @_daqmx
     def GetChanAttributeInt32(self, request: Any, context: Any) -> Any:
         (channel, *_), attribute = self._channels(request), _attribute(request)
+        if attribute == CHAN_AO_IDLE:
+            self.daqmx.check_idle_behaviour(channel)
         digital = "/port0/line" in channel.physical
         values = {
             CHAN_AO_IDLE: channel.idle_behavior,
@@ -295,6 +297,8 @@ class DaqmxServicer(nidaqmx_pb2_grpc.NiDAQmxServicer):  # type: ignore[misc]
         channels, attribute = self._channels(request), _attribute(request)
         if attribute != CHAN_AO_IDLE:
             raise _unknown(attribute)
+        for channel in channels:
+            self.daqmx.check_idle_behaviour(channel)
         for channel in channels:
             channel.idle_behavior = _value(request)
         return pb.SetChanAttributeInt32Response()
@@ -525,6 +529,14 @@ class DaqmxServicer(nidaqmx_pb2_grpc.NiDAQmxServicer):  # type: ignore[misc]
             request.task.name, request.channel_names, [level == LEVEL_HIGH for level in levels]
         )
         return pb.CfgWatchdogDOExpirStatesResponse()
+
+    @_daqmx
+    def CfgWatchdogAOExpirStates(self, request: Any, context: Any) -> Any:
+        self.daqmx.configure_ao_expiration(
+            request.task.name, request.channel_names, list(request.expir_state_array),
+            [int(kind) for kind in request.output_type_array],
+        )  # fmt: skip
+        return pb.CfgWatchdogAOExpirStatesResponse()
 
     @_daqmx
     def GetWatchdogAttributeBool(self, request: Any, context: Any) -> Any:

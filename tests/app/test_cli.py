@@ -291,7 +291,8 @@ def test_check_rig_brings_the_simulated_rig_up_and_down():
 
 def test_check_rig_reports_the_cards_fifo_its_divider_and_its_watchdog(tmp_path):
     """The simulated NI device, through the real driver: 30 kHz is not a divisor of its 100 MHz
-    timebase (a warning, not a failure), the FIFO is the card's, the watchdog is armed."""
+    timebase (a warning, not a failure), the FIFO is the card's, the watchdog is armed, and the
+    card cannot zero its outputs by itself (said, a warning)."""
     config = tmp_path / "rig.toml"
     config.write_text(
         '[coils]\nsimulated = true\nbackend = "daqmx-grpc"\nenable_line = "port0/line0"\n'
@@ -305,6 +306,9 @@ def test_check_rig_reports_the_cards_fifo_its_divider_and_its_watchdog(tmp_path)
     assert found["coils", "buffers (samples per channel)"]["value"]["onboard_fifo"] == 8191 // 3
     assert found["coils", "Enable line"]["verdict"] == "pass"
     assert "watchdog timer drops it" in found["coils", "Enable line"]["reason"]
+    for item in ("AO idle output", "AO watchdog expiration states"):  # a PCIe-6738 has neither
+        assert found["coils", item]["verdict"] == "warn"
+        assert "Enable low is what disables the amplifiers" in found["coils", item]["reason"]
 
 
 def test_check_rig_says_why_real_hardware_did_not_come_up():

@@ -17,6 +17,7 @@ from drivers.nidaq import NidaqCoilOutput, grpc_session
 from simulators.amplifier_ready import AmplifierReady
 from simulators.daqmx_grpc.device import PCI_6259, PCIE_6738, DeviceFault, SimulatedDaqmx
 from simulators.daqmx_grpc.server import DaqmxServer
+from tests.daqmx_models import CARD_WITH_AO_SAFE_STATES
 from tests.polling import wait_for
 from tests.servers import REALTIME
 
@@ -29,6 +30,7 @@ def coil_output(address: str, deadman_s: float = 0.25):
     options, close = grpc_session(address)
     output = NidaqCoilOutput(
         "Dev1",
+        grpc_options=options,
         chunk_s=0.04,  # slack: the device and this client share one process here
         lead_s=0.08,
         task_factory=functools.partial(nidaqmx.Task, grpc_options=options),
@@ -98,6 +100,42 @@ def test_a_stream_that_paused_past_the_watchdog_is_a_fault_when_it_resumes(daqmx
 ROTATING = CoilWaveform(AxisSine(), AxisSine(3.0, 10.0), AxisSine(3.0, 10.0, 1.5707963))
 
 
+@pytest.mark.parametrize(
+    ("model", "held_v"), [(PCIE_6738, "last sample"), (CARD_WITH_AO_SAFE_STATES, "0 V")]
+)
+def test_the_card_is_asked_to_zero_its_set_points_itself_and_says_if_it_can(model, held_v):
+    """At start the driver tries AO idle output 0 V and AO expiration states 0 V and reports
+    each; a stream frozen past the watchdog (the sample clock stopped) leaves the set-points
+    at their last sample on a PCIe-6738, at 0 V on a card whose watchdog covers them, and
+    Enable low on both."""
+    daqmx = SimulatedDaqmx({"Dev1": model})
+    server = DaqmxServer(daqmx).start()
+    output, close = coil_output(server.address)
+    try:
+        output.start()
+        up = output.bring_up()
+        if held_v == "0 V":
+            assert (up.idle_output, up.watchdog_expiry_output) == ("0 V", "0 V")
+        else:
+            for said in (up.idle_output, up.watchdog_expiry_output):
+                assert said.startswith("not supported")
+                assert "-200452" in said
+        output.apply(ROTATING)
+        wait_for(lambda: abs(daqmx.output("Dev1/ao2")) > 1.0, timeout_s=5)
+        daqmx.inject(DeviceFault.TIMEOUT)  # the stream can no longer prove anything
+        wait_for(lambda: not daqmx.line(LINE), timeout_s=5)
+        left_v = [daqmx.output(f"Dev1/ao{k}") for k in range(3)]
+        if held_v == "0 V":
+            assert left_v == [0.0, 0.0, 0.0]
+        else:
+            assert max(abs(v) for v in left_v) > 1.0  # the amplifiers are disabled, not zeroed
+    finally:
+        daqmx.clear_fault(DeviceFault.TIMEOUT)
+        output.stop()
+        close()
+        server.stop()
+
+
 def test_an_engine_that_falls_silent_has_its_field_ramped_off_and_enable_dropped(daqmx, server):
     """The streamer lives, the engine does not (a frozen rig with no supervisor): the stream
     goes on, but it is no longer proof that anyone steers."""
@@ -142,6 +180,7 @@ def ready_output(address: str):
     options, close = grpc_session(address)
     output = NidaqCoilOutput(
         "Dev1",
+        grpc_options=options,
         chunk_s=0.04,
         lead_s=0.08,
         task_factory=functools.partial(nidaqmx.Task, grpc_options=options),

@@ -1,20 +1,24 @@
 """Digital lines and the watchdog timer, through the real nidaqmx package over gRPC: what the
 amplifiers' Enable line needs. A watchdog that is reset in time holds off; one that is not
 drives its lines to their expiration states and locks them until the expiration is cleared;
-a device without one (the PCI-6259) says so with NI's code."""
+a device without one (the PCI-6259) says so with NI's code, as a watchdog without analog
+outputs (the PCIe-6738's) does for AO expiration states."""
 
 import contextlib
 import time
 
 import nidaqmx
+import numpy as np
 import pytest
-from nidaqmx.constants import Level
+from nidaqmx.constants import AcquisitionType, Level, WatchdogAOExpirState
+from nidaqmx.error_codes import DAQmxErrors
 from nidaqmx.errors import DaqError
-from nidaqmx.system.watchdog import DOExpirationState, WatchdogTask
+from nidaqmx.system.watchdog import AOExpirationState, DOExpirationState, WatchdogTask
 
 from drivers.nidaq import grpc_session
 from simulators.daqmx_grpc.device import PCI_6259, SimulatedDaqmx
 from simulators.daqmx_grpc.server import DaqmxServer
+from tests.daqmx_models import CARD_WITH_AO_SAFE_STATES
 from tests.servers import REALTIME
 
 pytestmark = REALTIME  # a watchdog timer's 100 ms on the wall clock
@@ -129,6 +133,52 @@ def test_an_m_series_card_has_no_watchdog():
         with pytest.raises(DaqError) as refused:
             WatchdogTask("Dev1", timeout=0.1, grpc_options=options)
         assert refused.value.error_code == -200662
+    finally:
+        close()
+        server.stop()
+
+
+def test_ao_expiration_states_are_refused_where_the_watchdog_covers_only_lines(grpc_options):
+    """The PCIe-6738's watchdog drives DIO lines only (as on X Series cards): NI's -200452."""
+    watchdog = WatchdogTask("Dev1", timeout=0.1, grpc_options=grpc_options)
+    try:
+        with pytest.raises(DaqError) as refused:
+            watchdog.cfg_watchdog_ao_expir_states(
+                [AOExpirationState("Dev1/ao0", 0.0, WatchdogAOExpirState.VOLTAGE)]
+            )
+        assert refused.value.error_code == DAQmxErrors.ATTRIBUTE_NOT_SUPPORTED_IN_TASK_CONTEXT
+    finally:
+        watchdog.close()
+
+
+def test_on_expiry_an_ao_generation_ends_at_the_cards_expiry_and_goes_to_its_state():
+    """A card whose watchdog covers its analog outputs: no sample after the timer ran out, the
+    channel at its expiration state, and the task's writes refused until it is cleared."""
+    daqmx = SimulatedDaqmx({"Dev1": CARD_WITH_AO_SAFE_STATES})
+    server = DaqmxServer(daqmx).start()
+    options, close = grpc_session(server.address)
+    try:
+        with nidaqmx.Task(grpc_options=options) as task:
+            task.ao_channels.add_ao_voltage_chan("Dev1/ao0")
+            task.timing.cfg_samp_clk_timing(10_000.0, sample_mode=AcquisitionType.CONTINUOUS)
+            task.write(np.full(1000, 4.0).tolist())
+            watchdog = WatchdogTask("Dev1", timeout=0.1, grpc_options=options)
+            watchdog.cfg_watchdog_ao_expir_states(
+                [AOExpirationState("Dev1/ao0", -1.5, WatchdogAOExpirState.VOLTAGE)]
+            )
+            task.start()
+            watchdog.start()
+            time.sleep(0.3)  # nobody resets it
+            expired_at_s = daqmx.watchdog_expired_at_s("Dev1")
+            assert expired_at_s is not None
+            assert daqmx.output("Dev1/ao0") == -1.5
+            times, volts = daqmx.played("Dev1/ao0")
+            assert np.all(volts[times > expired_at_s] == -1.5)
+            assert np.any(volts[times <= expired_at_s] == 4.0)
+            with pytest.raises(DaqError) as refused:
+                task.write(np.full(100, 4.0).tolist())
+            assert refused.value.error_code == DAQmxErrors.WRITE_FAILED_BECAUSE_WATCHDOG_EXPIRED
+            watchdog.close()
     finally:
         close()
         server.stop()

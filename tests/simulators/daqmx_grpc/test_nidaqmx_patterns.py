@@ -1,7 +1,7 @@
 """NI's documented analog-output patterns, written as any nidaqmx program writes them, run
 unmodified against the simulated device over gRPC: on-demand writes, finite and continuous
-generation with and without regeneration, the output stream's attributes, idle behaviour,
-device reset, and the driver's own errors with their codes."""
+generation with and without regeneration, the output stream's attributes, idle behaviour (and
+its absence), device reset per series, and the driver's own errors with their codes."""
 
 import time
 
@@ -12,7 +12,10 @@ from nidaqmx.error_codes import DAQmxErrors
 from nidaqmx.errors import DaqError, DaqWriteError, RpcError
 from nidaqmx.stream_writers import AnalogMultiChannelWriter
 
-from simulators.daqmx_grpc.device import DeviceFault
+from drivers.nidaq import grpc_task_factory
+from simulators.daqmx_grpc.device import PCI_6259, PCIE_6738, DeviceFault, SimulatedDaqmx
+from simulators.daqmx_grpc.server import DaqmxServer
+from tests.daqmx_models import CARD_WITH_AO_SAFE_STATES
 from tests.servers import REALTIME
 
 pytestmark = REALTIME  # a card's generation on the wall clock
@@ -110,23 +113,42 @@ def test_a_write_that_finds_no_room_times_out(new_task, daqmx):
     assert late.value.samps_per_chan_written == 0
 
 
-def test_idle_output_behaviour_chooses_zero_or_the_last_value(new_task, daqmx):
-    for behaviour, expected in (
-        (AOIdleOutputBehavior.ZERO_VOLTS, 0.0),
-        (AOIdleOutputBehavior.MAINTAIN_EXISTING_VALUE, 2.5),
-    ):
-        task = new_task()
-        channel = task.ao_channels.add_ao_voltage_chan("Dev1/ao5")
-        channel.ao_idle_output_behavior = behaviour
-        assert channel.ao_idle_output_behavior == behaviour
-        task.timing.cfg_samp_clk_timing(
-            RATE_HZ, sample_mode=AcquisitionType.FINITE, samps_per_chan=10
-        )
-        task.write([2.5] * 10, auto_start=True)
-        task.wait_until_done(timeout=2.0)
-        task.stop()
-        assert daqmx.output("Dev1/ao5") == expected
-        task.close()
+def test_a_pcie_6738_has_no_idle_output_behaviour_and_holds_its_last_sample(new_task, daqmx):
+    task = new_task()
+    channel = task.ao_channels.add_ao_voltage_chan("Dev1/ao5")
+    with pytest.raises(DaqError) as refused:
+        channel.ao_idle_output_behavior = AOIdleOutputBehavior.ZERO_VOLTS
+    assert refused.value.error_code == DAQmxErrors.ATTRIBUTE_NOT_SUPPORTED_IN_TASK_CONTEXT
+    task.timing.cfg_samp_clk_timing(RATE_HZ, sample_mode=AcquisitionType.FINITE, samps_per_chan=10)
+    task.write([2.5] * 10, auto_start=True)
+    task.wait_until_done(timeout=2.0)
+    task.stop()
+    assert daqmx.output("Dev1/ao5") == 2.5
+
+
+def test_idle_output_behaviour_chooses_zero_or_the_last_value_where_the_card_has_it():
+    daqmx = SimulatedDaqmx({"Dev1": CARD_WITH_AO_SAFE_STATES})
+    server = DaqmxServer(daqmx).start()
+    factory, close = grpc_task_factory(server.address)
+    try:
+        for behaviour, expected in (
+            (AOIdleOutputBehavior.ZERO_VOLTS, 0.0),
+            (AOIdleOutputBehavior.MAINTAIN_EXISTING_VALUE, 2.5),
+        ):
+            with factory() as task:
+                channel = task.ao_channels.add_ao_voltage_chan("Dev1/ao5")
+                channel.ao_idle_output_behavior = behaviour
+                assert channel.ao_idle_output_behavior == behaviour
+                task.timing.cfg_samp_clk_timing(
+                    RATE_HZ, sample_mode=AcquisitionType.FINITE, samps_per_chan=10
+                )
+                task.write([2.5] * 10, auto_start=True)
+                task.wait_until_done(timeout=2.0)
+                task.stop()
+                assert daqmx.output("Dev1/ao5") == expected
+    finally:
+        close()
+        server.stop()
 
 
 def test_a_stuck_channel_holds_its_value_whatever_is_written(new_task, daqmx):
@@ -159,18 +181,30 @@ def test_a_reserved_channel_cannot_be_taken_by_a_second_task(new_task):
     second.stop()
 
 
-def test_resetting_the_device_stops_its_tasks_and_zeroes_its_outputs(new_task, daqmx):
-    task = new_task()
-    task.ao_channels.add_ao_voltage_chan("Dev1/ao0")
-    task.timing.cfg_samp_clk_timing(RATE_HZ, sample_mode=AcquisitionType.CONTINUOUS)
-    task.write(np.full(100, 4.0).tolist(), auto_start=True)
-    time.sleep(0.05)
-    assert daqmx.output("Dev1/ao0") == 4.0
-    device = nidaqmx_device(task)
-    assert device.product_type == "PCIe-6738"
-    device.reset_device()
-    assert daqmx.output("Dev1/ao0") == 0.0
-    assert task.is_task_done()
+@pytest.mark.parametrize(("model", "after_reset_v"), [(PCIE_6738, 4.0), (PCI_6259, 0.0)])
+def test_resetting_the_device_stops_its_tasks_and_leaves_its_outputs_as_its_series_does(
+    model, after_reset_v
+):
+    """NI-DAQmx Help, "Initialized States for Terminals and Output Channels": an M Series
+    card's AO channels go to 0 V; an AO Series card's keep the voltage last set."""
+    daqmx = SimulatedDaqmx({"Dev1": model})
+    server = DaqmxServer(daqmx).start()
+    factory, close = grpc_task_factory(server.address)
+    try:
+        with factory() as task:
+            task.ao_channels.add_ao_voltage_chan("Dev1/ao0")
+            task.timing.cfg_samp_clk_timing(RATE_HZ, sample_mode=AcquisitionType.CONTINUOUS)
+            task.write(np.full(100, 4.0).tolist(), auto_start=True)
+            time.sleep(0.05)
+            assert daqmx.output("Dev1/ao0") == 4.0
+            device = nidaqmx_device(task)
+            assert device.product_type == model.product
+            device.reset_device()
+            assert daqmx.output("Dev1/ao0") == after_reset_v
+            assert task.is_task_done()
+    finally:
+        close()
+        server.stop()
 
 
 def test_the_drivers_errors_carry_their_codes(new_task):
