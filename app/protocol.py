@@ -176,9 +176,16 @@ class LockReleaseArgs(Args):
     key: str | None = Field(None, max_length=200)
 
 
+# A campaign as the rig stores it (`app.campaigns.stored`), at most: a text of the most the API
+# reads (1 MB) with every default written out. The rig reads it a step at a time.
+MAX_CAMPAIGN_SPEC_CHARS = 3_000_000
+
+
 class CampaignSubmitArgs(Args):
     name: str = Field(max_length=1_000)
-    spec: dict[str, Any]  # the campaign as validated by the API; validated again when it starts
+    # the campaign as validated by the API, as JSON: stored as it is, validated again when it
+    # starts (the rig neither decodes nor encodes it to queue it)
+    spec_json: str = Field(max_length=MAX_CAMPAIGN_SPEC_CHARS)
     steps: int = Field(ge=0, le=10_000)
     # every target its INITIALIZE steps steer to (as expanded), checked against the channel
     # and the view when it is queued

@@ -18,7 +18,7 @@ import resource
 from multiprocessing.connection import Connection
 from typing import Any, Literal
 
-from app.campaigns.spec import Campaign, parse_campaign
+from app.campaigns.spec import Campaign, parse_campaign, stored_spec
 from app.protocol import ErrorKind, RigError
 
 TIMEOUT_S = 10.0
@@ -30,11 +30,11 @@ _CONTEXT.set_forkserver_preload(["app.campaigns.spec"])
 
 
 def queued(campaign: Campaign) -> dict[str, Any]:
-    """A campaign as the rig queues it (`CampaignSubmitArgs`): its name, spec, planned steps
-    and the targets it steers to."""
+    """A campaign as the rig queues it (`CampaignSubmitArgs`): its name, stored spec, planned
+    steps and the targets it steers to; ValueError if it is too large to store."""
     return {
         "name": campaign.name,
-        "spec": campaign.model_dump(mode="json"),
+        "spec_json": stored_spec(campaign),
         "steps": len(campaign.expanded()),
         "targets_mm": campaign.targets_mm(),
     }

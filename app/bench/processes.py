@@ -12,7 +12,10 @@ clock), with clients connected:
   opened, the schema fetched three times, a recorded ACOUSTIC run and its report, a campaign
   queued and aborted — besides the measurements above, with the limit and the supervisor's
   trips (0 is the goal);
-- `api_restart_s`: kill -9 of the API's process to an open panel live again.
+- `api_restart_s`: kill -9 of the API's process to an open panel live again;
+- `rig_heartbeat_max_gap_ms_20_maximal_campaigns_thesis`: the thesis rig at 143 fps, a campaign
+  running while 20 of the largest the API takes are uploaded and wait (each about 1 MB of text,
+  long FOLLOW paths), then the queue cleared: the supervisor's verdict (goal < 50 ms).
 
 Without Chromium, the panel's numbers are null and `processes_panel_skipped` says why.
 """
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import asyncio
 import csv
+import json
 import os
 import re
 import signal
@@ -37,6 +41,9 @@ from websockets.asyncio.client import connect
 
 from app.bench.panel import CHROMIUM, launch
 from app.bench.served import Served, frame_rate, start, wait_until
+from app.campaigns.bounds import MAX_TEXT_CHARS
+from app.protocol import MAX_WAYPOINTS
+from app.rig_process.campaign_queue import CampaignQueue
 
 if TYPE_CHECKING:
     from playwright.sync_api import Browser, Page
@@ -209,6 +216,37 @@ def _chromium() -> Iterator[tuple[Browser | None, str | None]]:
             browser.close()
 
 
+def maximal_campaign(name: str) -> dict[str, Any]:
+    """As large a campaign as the API takes (its text just under `MAX_TEXT_CHARS`): FOLLOW
+    steps of `MAX_WAYPOINTS` waypoints each, inside the thesis rig's channel and view."""
+    path = [
+        {"position_mm": [round(8.0 + 0.005 * k, 3), 0.0, round(0.1 * ((k % 5) - 2), 3)]}
+        for k in range(MAX_WAYPOINTS)
+    ]
+    step = {"action": "follow", "waypoints": path, "speed_mm_s": 0.25}
+    steps = (MAX_TEXT_CHARS - 1_000) // len(json.dumps(step))
+    return {"name": name, "steps": [step] * steps}
+
+
+def maximal_queue_gap_ms() -> int:
+    """The longest heartbeat gap of the thesis rig while 20 maximal campaigns are uploaded and
+    wait behind a running one, and the queue is cleared."""
+    verdicts: dict[str, dict[str, int]] = {}
+    with (
+        _served(THESIS_RIG, verdicts, "campaigns") as served,
+        httpx.Client(base_url=served.base, timeout=60) as api,
+    ):
+        lock = _lock(api)
+        running = {"steps": [{"action": "hover", "duration_s": 600}]}
+        api.post("/campaigns", json=running, headers=lock).raise_for_status()
+        for k in range(CampaignQueue.MAX_WAITING):
+            reply = api.post("/campaigns", json=maximal_campaign(f"maximal {k}"), headers=lock)
+            reply.raise_for_status()
+        api.delete("/campaigns", headers=lock).raise_for_status()
+        api.post("/stop", headers=lock)
+    return verdicts["campaigns"]["gap_ms"]
+
+
 def process_benchmarks(seconds: float) -> dict[str, Any]:
     """Two sessions, one per rig, each ending in the supervisor's verdict on all it did."""
     results: dict[str, Any] = {}
@@ -236,6 +274,7 @@ def process_benchmarks(seconds: float) -> dict[str, Any]:
             results["served_engine_fps_ratio_30fps_3_chromium_panels"] = ratio
             _operator_flow(served, browser)
             results["api_restart_s"] = None if browser is None else api_restart_s(browser, served)
+    results["rig_heartbeat_max_gap_ms_20_maximal_campaigns_thesis"] = maximal_queue_gap_ms()
     for name, verdict in verdicts.items():
         results[f"rig_heartbeat_max_gap_ms_operator_flow_{name}"] = verdict["gap_ms"]
         results[f"rig_heartbeat_limit_ms_{name}"] = verdict["limit_ms"]

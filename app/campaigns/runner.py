@@ -12,7 +12,7 @@ from __future__ import annotations
 import contextlib
 import math
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -32,9 +32,11 @@ from app.campaigns.spec import (
     FollowStep,
     HoverStep,
     InitializeStep,
+    Planned,
     ScanAcousticStep,
     SetCoilsStep,
     Step,
+    StoredCampaign,
     WaitStep,
 )
 from app.config import (
@@ -112,14 +114,20 @@ class CampaignRunner:
         self.progress = progress
         self.control = control or CampaignControl()
 
-    def run(self, campaign: Campaign) -> list[StepResult]:
+    def run(self, campaign: Campaign | StoredCampaign) -> list[StepResult]:
+        """Every planned step in order (a stored campaign's read as each comes)."""
+        if isinstance(campaign, StoredCampaign):
+            return self._run_planned(campaign.planned(), campaign.total)
         planned = campaign.expanded()
+        return self._run_planned(iter(planned), len(planned))
+
+    def _run_planned(self, planned: Iterator[Planned], total: int) -> list[StepResult]:
         results: list[StepResult] = []
         try:
             for index, item in enumerate(planned):
                 action = item.step.model_dump()["action"]
                 if self.progress is not None:
-                    self.progress(index, len(planned), action)
+                    self.progress(index, total, action)
                 self._hold_while_paused()
                 if results and results[-1].outcome not in ("reached", "done"):
                     result = StepResult(index, action, "skipped")

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import tomllib
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -24,11 +25,13 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
+    TypeAdapter,
     ValidationError,
     model_validator,
 )
 
 from app.campaigns.bounds import check_bounds
+from app.campaigns.stored import split, to_lines
 from app.config import (
     BurstConfig,
     CarrierHz,
@@ -39,7 +42,7 @@ from app.config import (
     Text,
     problems,
 )
-from app.protocol import FollowArgs
+from app.protocol import MAX_CAMPAIGN_SPEC_CHARS, FollowArgs
 
 MAX_PLANNED_STEPS = 10_000  # steps × repeats × sweep values
 DurationS = Annotated[float, Field(ge=0, le=86_400)]  # a step lasts a day at most
@@ -183,12 +186,17 @@ class Sweep(BaseModel):
     values: list[Any] = Field(min_length=1, max_length=1_000)
 
 
-class Campaign(BaseModel):
+class CampaignHead(BaseModel):
+    """A campaign but its steps."""
+
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
     name: Text = "campaign"
-    steps: list[AnyStep] = Field(min_length=1, max_length=MAX_PLANNED_STEPS)
     repeats: Annotated[int, Field(ge=1, le=1_000)] = 1
     sweep: Sweep | None = None
+
+
+class Campaign(CampaignHead):
+    steps: list[AnyStep] = Field(min_length=1, max_length=MAX_PLANNED_STEPS)
 
     @model_validator(mode="after")
     def _sweep_names_a_step_field(self) -> Campaign:
@@ -212,7 +220,7 @@ class Campaign(BaseModel):
         values: list[Any] = [None] if self.sweep is None else self.sweep.values
         planned: list[Planned] = []
         for value in values:
-            steps = [self._with(step, value) for step in self.steps]
+            steps = [_swept(self.sweep, step, value) for step in self.steps]
             for repeat in range(self.repeats):
                 planned.extend(Planned(step, value, repeat) for step in steps)
         return planned
@@ -229,11 +237,56 @@ class Campaign(BaseModel):
                 found.extend(w.position_mm for w in step.waypoints)
         return list(dict.fromkeys(found))
 
-    def _with(self, step: Step, value: Any) -> Step:
-        if self.sweep is None or self.sweep.parameter not in type(step).model_fields:
-            return step
-        data = step.model_dump() | {self.sweep.parameter: value}
-        return type(step).model_validate(data)
+
+def _swept(sweep: Sweep | None, step: Step, value: Any) -> Step:
+    """`step` with the sweep's field set to `value`, where it has that field."""
+    if sweep is None or sweep.parameter not in type(step).model_fields:
+        return step
+    data = step.model_dump() | {sweep.parameter: value}
+    return type(step).model_validate(data)
+
+
+_STEP = TypeAdapter(AnyStep)
+
+
+def stored_spec(campaign: Campaign) -> str:
+    """The campaign as the catalog stores it (`app.campaigns.stored`); ValueError beyond
+    `MAX_CAMPAIGN_SPEC_CHARS`."""
+    text = to_lines(campaign.model_dump(mode="json"))
+    if len(text) > MAX_CAMPAIGN_SPEC_CHARS:
+        raise ValueError(
+            f"the campaign is {len(text)} characters as stored, defaults included; at most "
+            f"{MAX_CAMPAIGN_SPEC_CHARS}: split it into several campaigns"
+        )
+    return text
+
+
+@dataclass(frozen=True)
+class StoredCampaign:
+    """A campaign as the rig runs it from the catalog: its head validated, each step decoded
+    and validated only when it is about to run (the API validated the whole; a step that no
+    longer validates fails the campaign there)."""
+
+    head: CampaignHead
+    step_lines: list[str]  # each step's JSON, as stored
+
+    @classmethod
+    def read(cls, text: str) -> StoredCampaign:
+        head, step_lines = split(text)
+        return cls(CampaignHead.model_validate(head), step_lines)
+
+    @property
+    def total(self) -> int:
+        values = 1 if self.head.sweep is None else len(self.head.sweep.values)
+        return len(self.step_lines) * self.head.repeats * values
+
+    def planned(self) -> Iterator[Planned]:
+        """The steps in the order they run, as `Campaign.expanded` gives them."""
+        sweep = self.head.sweep
+        for value in [None] if sweep is None else sweep.values:
+            for repeat in range(self.head.repeats):
+                for line in self.step_lines:
+                    yield Planned(_swept(sweep, _STEP.validate_json(line), value), value, repeat)
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from app.campaigns.stored import from_lines
+
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
     id TEXT PRIMARY KEY,
@@ -127,17 +129,43 @@ class Catalog:
 
     # --- campaigns ------------------------------------------------------------------------
 
-    def add_campaign(self, campaign_id: str, name: str, spec: dict[str, Any], steps: int) -> None:
+    def add_campaign(self, campaign_id: str, name: str, spec_json: str, steps: int) -> None:
+        """Queued, its spec stored as the JSON it came as (nothing decoded)."""
         with self._transaction() as db:
             db.execute(
                 "INSERT INTO campaigns (id, submitted_at, name, spec, status, steps) "
                 "VALUES (?, ?, ?, ?, 'queued', ?)",
-                (campaign_id, now_iso(), name, json.dumps(spec), steps),
+                (campaign_id, now_iso(), name, spec_json, steps),
             )
 
+    def campaign_states(self, statuses: Sequence[str]) -> list[tuple[str, str]]:
+        """(id, status) of the campaigns of `statuses`, oldest first: the queue's bookkeeping
+        reads no spec and no results."""
+        where = ", ".join("?" * len(statuses))
+        with self._transaction() as db:
+            rows = db.execute(
+                f"SELECT id, status FROM campaigns WHERE status IN ({where}) "  # ours: "?, ?"
+                "ORDER BY submitted_at, rowid",
+                list(statuses),
+            ).fetchall()
+        return [(r["id"], r["status"]) for r in rows]
+
+    def campaign_status(self, campaign_id: str) -> str | None:
+        with self._transaction() as db:
+            row = db.execute("SELECT status FROM campaigns WHERE id = ?", (campaign_id,)).fetchone()
+        return None if row is None else str(row["status"])
+
+    def campaign_to_run(self, campaign_id: str) -> tuple[str, int] | None:
+        """Its stored spec (JSON) and planned steps."""
+        with self._transaction() as db:
+            row = db.execute(
+                "SELECT spec, steps FROM campaigns WHERE id = ?", (campaign_id,)
+            ).fetchone()
+        return None if row is None else (str(row["spec"]), int(row["steps"]))
+
     def update_campaign(self, campaign_id: str, **fields: Any) -> None:
-        if "results" in fields:
-            fields["results"] = json.dumps(fields["results"])
+        if "results" in fields:  # result by result: no one call holds the rig's GIL long
+            fields["results"] = "[" + ",".join(map(json.dumps, fields["results"])) + "]"
         assignments = ", ".join(f"{name} = ?" for name in fields)
         with self._transaction() as db:
             db.execute(
@@ -198,6 +226,6 @@ def _read_only(path: Path, live: bool) -> sqlite3.Connection:
 
 def _campaign(row: sqlite3.Row) -> dict[str, Any]:
     result = dict(row)
-    result["spec"] = json.loads(result["spec"])
+    result["spec"] = from_lines(result["spec"])
     result["results"] = json.loads(result["results"])
     return result

@@ -43,7 +43,7 @@ def recorded_campaign(
     )
     campaign_id = new_campaign_id()
     catalog.add_campaign(
-        campaign_id, campaign.name, campaign.model_dump(mode="json"), len(campaign.expanded())
+        campaign_id, campaign.name, campaign.model_dump_json(), len(campaign.expanded())
     )
     catalog.update_campaign(campaign_id, status="running")
     recorder.campaign_id = campaign_id

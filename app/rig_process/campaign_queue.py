@@ -1,6 +1,9 @@
 """The campaign queue: queued campaigns run one after another in a worker thread of the rig's
 process, so a campaign goes on whatever becomes of the API process. The queue is the catalog's:
-it survives restarts, paused — after a restart nothing starts without an operator."""
+it survives restarts, paused — after a restart nothing starts without an operator. Its
+bookkeeping reads ids and states only: a campaign's spec is read when it starts, and never
+decoded whole in one call: each step is read as it is to run (`StoredCampaign`), so a queue of
+large campaigns cannot hold the loop's GIL, nor fill the heap the collector walks."""
 
 from __future__ import annotations
 
@@ -12,7 +15,7 @@ from typing import Any
 
 from app.campaigns.links import ThreadedEngine
 from app.campaigns.runner import CampaignControl, CampaignRunner, campaign_status
-from app.campaigns.spec import Campaign
+from app.campaigns.spec import StoredCampaign
 from app.loop.engine import Engine
 from app.records.catalog import Catalog, new_campaign_id
 from app.records.recording import Recorder
@@ -28,8 +31,8 @@ class CampaignQueue:
 
     def __init__(self, catalog: Catalog, engine: Engine, recorder: Recorder) -> None:
         self.catalog = catalog
-        for record in catalog.campaigns("queued"):
-            catalog.update_campaign(record["id"], status="paused")
+        for campaign_id, _ in catalog.campaign_states(["queued"]):
+            catalog.update_campaign(campaign_id, status="paused")
         self.engine = engine
         self.recorder = recorder
         self.active_id: str | None = None
@@ -41,66 +44,67 @@ class CampaignQueue:
         self._thread = threading.Thread(target=self._work, name="campaigns", daemon=True)
         self._thread.start()
 
-    def submit(self, name: str, spec: dict[str, Any], steps: int) -> str:
-        """Queue a campaign the API has validated and expanded (`spec` is its JSON, `steps` its
-        count; it is validated again when it starts); its id. OverflowError when MAX_WAITING
-        campaigns already wait."""
+    def submit(self, name: str, spec_json: str, steps: int) -> str:
+        """Queue a campaign the API has validated and expanded (`spec_json` is its JSON,
+        stored as it is; `steps` its count; it is validated again when it starts); its id.
+        OverflowError when MAX_WAITING campaigns already wait."""
         waiting = len(self._waiting())
         if waiting >= self.MAX_WAITING:
             raise OverflowError(
                 f"the campaign queue is full ({waiting} waiting); clear it or wait for them"
             )
         campaign_id = new_campaign_id()
-        self.catalog.add_campaign(campaign_id, name, spec, steps)
+        self.catalog.add_campaign(campaign_id, name, spec_json, steps)
         self._wake.set()
         return campaign_id
 
     def pause(self, campaign_id: str) -> None:
         """The running campaign holds at its next step boundary; a queued one waits."""
-        record = self._existing(campaign_id)
+        status = self._existing(campaign_id)
         if campaign_id == self.active_id:
             self._control.paused.set()
             self.catalog.update_campaign(campaign_id, status="paused")
-        elif record["status"] == "queued":
+        elif status == "queued":
             self.catalog.update_campaign(campaign_id, status="paused")
 
     def resume(self, campaign_id: str) -> None:
-        record = self._existing(campaign_id)
+        status = self._existing(campaign_id)
         if campaign_id == self.active_id:
             self._control.paused.clear()
             self.catalog.update_campaign(campaign_id, status="running")
-        elif record["status"] == "paused":
+        elif status == "paused":
             self.catalog.update_campaign(campaign_id, status="queued")
             self._wake.set()
 
     def abort(self, campaign_id: str) -> None:
-        record = self._existing(campaign_id)
+        status = self._existing(campaign_id)
         if campaign_id == self.active_id:
             self._control.aborted.set()
-        elif record["status"] in ("queued", "paused"):
+        elif status in ("queued", "paused"):
             self.catalog.update_campaign(campaign_id, status="aborted")
 
     def clear(self) -> int:
         """Abort every waiting campaign (not the running one, even paused); how many."""
         waiting = self._waiting()
-        for record in waiting:
-            self.catalog.update_campaign(record["id"], status="aborted")
+        for campaign_id in waiting:
+            self.catalog.update_campaign(campaign_id, status="aborted")
         return len(waiting)
 
-    def _waiting(self) -> list[dict[str, Any]]:
-        """The campaigns queued or paused that are not the running one."""
-        records = self.catalog.campaigns("queued") + self.catalog.campaigns("paused")
-        return [r for r in records if r["id"] != self.active_id]
+    def _waiting(self) -> list[str]:
+        """The ids of the campaigns queued or paused that are not the running one."""
+        states = self.catalog.campaign_states(["queued", "paused"])
+        return [campaign_id for campaign_id, _ in states if campaign_id != self.active_id]
 
     def abort_active(self) -> None:
         if self.active_id is not None:
             self._control.aborted.set()
 
-    def _existing(self, campaign_id: str) -> dict[str, Any]:
-        record = self.catalog.campaign(campaign_id)
-        if record is None:
+    def _existing(self, campaign_id: str) -> str:
+        """Its status; KeyError if there is no such campaign."""
+        status = self.catalog.campaign_status(campaign_id)
+        if status is None:
             raise KeyError(campaign_id)
-        return record
+        return status
 
     def stop(self, timeout_s: float = 30.0) -> None:
         self._stop.set()
@@ -110,17 +114,20 @@ class CampaignQueue:
 
     def _work(self) -> None:
         while not self._stop.is_set():
-            queued = self.catalog.campaigns("queued")
+            queued = self.catalog.campaign_states(["queued"])
             if not queued:
                 self._wake.wait(timeout=1.0)
                 self._wake.clear()
                 continue
-            self._run(queued[0])
+            self._run(queued[0][0])
 
-    def _run(self, record: dict[str, Any]) -> None:
-        campaign_id = record["id"]
+    def _run(self, campaign_id: str) -> None:
+        stored = self.catalog.campaign_to_run(campaign_id)
+        if stored is None:  # deleted under it
+            return
+        spec_json, steps = stored
         try:
-            campaign = Campaign.model_validate(record["spec"])
+            campaign = StoredCampaign.read(spec_json)
         except ValueError as error:  # not what the API validated: refused, the queue goes on
             log.error("campaign %s is not a campaign: %s", campaign_id, error)
             self.catalog.update_campaign(campaign_id, status="failed")
@@ -150,7 +157,6 @@ class CampaignQueue:
             link.close()
             self.recorder.campaign_id = None
             self.active_id = self.active_action = self.active_since_s = None
-            steps = record["steps"]
             try:
                 self.catalog.update_campaign(
                     campaign_id, status=status, step=steps, results=results

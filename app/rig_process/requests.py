@@ -316,7 +316,7 @@ class Requests:
                     ErrorKind.INVALID, f"the campaign's target {k + 1}: {error}"
                 ) from None
         try:
-            campaign_id = self.service.campaigns.submit(args.name, args.spec, args.steps)
+            campaign_id = self.service.campaigns.submit(args.name, args.spec_json, args.steps)
         except OverflowError as error:
             raise RigError(ErrorKind.BUSY, str(error)) from None
         self._reply(session, request_id, {"id": campaign_id})
@@ -336,8 +336,7 @@ class Requests:
         except KeyError:
             raise RigError(ErrorKind.NOT_FOUND, f"no campaign {args.id}") from None
         self.publisher.status_changed()
-        record = self.service.catalog.campaign(args.id) or {}
-        self._reply(session, request_id, {"status": record.get("status")})
+        self._reply(session, request_id, {"status": self.service.catalog.campaign_status(args.id)})
 
     def _campaign_clear(self, session: Session, request_id: Any, op: Op, _: None) -> None:
         self._reply(session, request_id, {"cleared": self.service.campaigns.clear()})

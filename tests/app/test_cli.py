@@ -150,6 +150,7 @@ BENCH_KEYS = {
         "rig_heartbeat_max_gap_ms_operator_flow_default",
         "rig_heartbeat_max_gap_ms_operator_flow_thesis",
         "api_restart_s",
+        "rig_heartbeat_max_gap_ms_20_maximal_campaigns_thesis",
     ),
     "after-the-run": ("report_s_1_min_run", "sweep_points_per_minute_2_workers"),
 }

@@ -12,7 +12,7 @@ def test_a_restart_marks_what_was_running_interrupted_and_keeps_the_queue(tmp_pa
     catalog.add_run("r2", tmp_path / "r2", "c1")
     catalog.finish_run("r1", "completed", "stopped", 120)
     for name in ("c1", "c2"):
-        catalog.add_campaign(name, name, {"steps": []}, 3)
+        catalog.add_campaign(name, name, '{"name": "' + name + '"}', 3)
     catalog.update_campaign("c1", status="running", step=1)
     # killed here: nothing closed
     reopened = Catalog(path)

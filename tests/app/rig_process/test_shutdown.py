@@ -53,7 +53,7 @@ def test_a_campaign_that_outlives_the_shutdown_ends_without_a_write_to_a_closed_
     release = threading.Event()
     engine_step = service.engine.step
     try:
-        spec = {"steps": [{"action": "hover", "duration_s": 600}]}
+        spec = '{"steps": [{"action": "hover", "duration_s": 600}]}'
         campaign_id = service.campaigns.submit("long", spec, 1)
         wait_for(lambda: service.campaigns.active_id == campaign_id, timeout_s=30)
         service.engine.step = lambda: release.wait(30) and engine_step()  # held
