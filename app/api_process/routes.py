@@ -8,6 +8,7 @@ that says it (`STATUS_OF`).
 from __future__ import annotations
 
 import asyncio
+import copy
 import os
 import time
 from pathlib import Path
@@ -15,7 +16,8 @@ from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Body, Depends, HTTPException, Query, Request, Response, status
 from fastapi.responses import FileResponse, JSONResponse
-from pydantic import BaseModel
+from pydantic import BaseModel, create_model
+from pydantic_core import PydanticUndefined
 
 from app.api_process.access import (
     LOCK_COOKIE,
@@ -204,6 +206,17 @@ SECTIONS: dict[str, tuple[str, type[BaseModel]]] = {
 }
 
 
+def every_field_required(model: type[BaseModel]) -> type[BaseModel]:
+    """`model` with no field defaulted: a replacement names every field (422 naming those
+    missing), so a partial body cannot reset the rest to the code's defaults."""
+    fields: dict[str, Any] = {}
+    for field_name, info in model.model_fields.items():
+        required = copy.copy(info)
+        required.default, required.default_factory = PydanticUndefined, None
+        fields[field_name] = (info.annotation, required)
+    return create_model(model.__name__ + "Replacement", __base__=model, **fields)
+
+
 def _settings_routes(name: str, section: str, model: type[BaseModel]) -> None:
     async def read(api: ApiDep, _: Observer) -> Any:
         return api.link.status["settings"][section]
@@ -212,7 +225,8 @@ def _settings_routes(name: str, section: str, model: type[BaseModel]) -> None:
         args = {"section": section, "settings": settings.model_dump(mode="json")}
         return (await ask(api, Op.CONFIGURE, args, request))["settings"]
 
-    write.__annotations__["settings"] = model  # the body's model, for validation and the docs
+    # the body's model, for validation and the docs: every field required
+    write.__annotations__["settings"] = every_field_required(model)
 
     router.add_api_route(
         f"/settings/{name}",
@@ -227,6 +241,10 @@ def _settings_routes(name: str, section: str, model: type[BaseModel]) -> None:
         methods=["PUT"],
         response_model=model,
         summary=f"Replace the {name} settings (checked against the limits)",
+        description=(
+            f"Every field is required (422 naming those missing): GET /settings/{name}, change "
+            "what you mean to, PUT it back. Nothing is reset to a default behind your back."
+        ),
         responses={422: {"model": LimitRefusal}},
     )
 

@@ -301,6 +301,24 @@ def test_the_hover_calibration_over_http_proposes_records_and_waits_for_acceptan
     assert applied.json()["f_hover_hz"] == proposal["f_hover_hz"]
 
 
+def test_a_partial_settings_body_is_refused_naming_the_missing_fields_and_changes_nothing(
+    client,
+):
+    """The audit's case: `{"field_mt": 5}` reset the drive's other fields to the code's
+    defaults (a puller became a pusher); `{}` reset the control law."""
+    locked(client)
+    drive = client.get("/api/v1/settings/coils").json()
+    partial = client.put("/api/v1/settings/coils", json={"field_mt": 5})
+    assert partial.status_code == 422
+    missing = {e["loc"][-1] for e in partial.json()["detail"] if e["type"] == "missing"}
+    assert missing == set(drive) - {"field_mt"}
+    assert client.put("/api/v1/settings/control", json={}).status_code == 422
+    assert client.get("/api/v1/settings/coils").json() == drive
+    schema = client.get("/openapi.json").json()["components"]["schemas"]
+    assert set(schema["DriveConfigReplacement"]["required"]) == set(drive)  # as documented
+    assert client.put("/api/v1/settings/coils", json=drive | {"field_mt": 5}).status_code == 200
+
+
 def test_the_frequency_scan_over_http_is_refused_whole_beyond_a_limit_or_queued(client):
     scan = {"frequencies_hz": [3.5e6, 2.0e6], "amplitude_vpp": 0.14, "target_mm": [9.0, 0, 0]}
     assert client.post("/api/v1/calibrate/acoustic", json=scan).status_code == 423
