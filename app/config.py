@@ -7,11 +7,19 @@ A misspelt or unknown key is an error, not a silent default.
 
 from __future__ import annotations
 
+import ipaddress
 import tomllib
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    model_validator,
+)
 
 from drivers.sensors import SENSORS
 
@@ -385,6 +393,19 @@ class TokenConfig(Model):
     name: str = ""  # who holds it, for the record
 
 
+def _proxy_addresses(value: str) -> str:
+    """Addresses or networks, each a real one: a catch-all ("0.0.0.0/0") would believe anyone's
+    forwarded headers."""
+    for part in (p.strip() for p in value.split(",") if p.strip()):
+        try:
+            network = ipaddress.ip_network(part, strict=False)
+        except ValueError:
+            raise ValueError(f"{part!r} is not an address or a network") from None
+        if network.prefixlen == 0:
+            raise ValueError(f"{part!r} is every address: name the proxy's own")
+    return value
+
+
 class ServerConfig(Model):
     """Access to the API. Without tokens the server only listens on loopback, open to all."""
 
@@ -409,7 +430,11 @@ class ServerConfig(Model):
     tls_keyfile: Path | None = None
     # … a reverse proxy that terminates TLS is in front, at this address: its X-Forwarded-For
     # and -Proto headers are believed from it alone (`app/api_process/transport.py`)
-    trusted_proxy: str = Field(default="", max_length=200, pattern=r"^[0-9A-Fa-f.:/, ]*$")
+    trusted_proxy: Annotated[
+        str,
+        Field(default="", max_length=200, pattern=r"^[0-9A-Fa-f.:/, ]*$"),
+        AfterValidator(_proxy_addresses),
+    ] = ""
 
 
 class LimitsConfig(Model):

@@ -4,10 +4,10 @@ the clear on loopback only.
 Tokens and the lock's cookie cross the network with every request, so on any address but
 loopback the server starts only with a certificate and key of its own (HTTPS and WSS), or with
 `[server] trusted_proxy` naming the address of a reverse proxy that terminates TLS in front of
-it (Caddy, nginx) — then, and only from that address, the proxy's X-Forwarded-For and
-X-Forwarded-Proto headers are believed (the client's address, and that it came over HTTPS);
-from anyone else they are ignored. A certificate that cannot be loaded is said before anything
-starts.
+it (Caddy, nginx) on this machine — then the API listens on loopback only, and only from the
+proxy's address are its X-Forwarded-For and X-Forwarded-Proto headers believed (the client's
+address, and that it came over HTTPS); from anyone else they are ignored. A certificate that
+cannot be loaded is said before anything starts.
 """
 
 from __future__ import annotations
@@ -48,7 +48,13 @@ def check_transport(server: ServerConfig, host: str) -> str:
         _load(cert, key)
         return f"HTTPS and WSS with {cert}"
     if server.trusted_proxy:
-        return f"behind the TLS-terminating proxy at {server.trusted_proxy}"
+        if not is_loopback(host):  # the proxy on this machine: nothing else reaches it in clear
+            raise ValueError(
+                f"refusing to serve on {host} in the clear behind [server] trusted_proxy: "
+                "behind a proxy the API listens on loopback only (--host 127.0.0.1, the "
+                "default), where the proxy on this machine reaches it"
+            )
+        return f"HTTP on loopback, behind the TLS-terminating proxy at {server.trusted_proxy}"
     if not is_loopback(host):
         raise ValueError(
             f"refusing to serve on {host} in the clear: tokens and the lock would cross the "

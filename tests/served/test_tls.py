@@ -64,7 +64,7 @@ def test_telemetry_over_wss(served, certificate):
     assert message["type"] in ("telemetry", "event")
 
 
-def test_a_non_loopback_address_needs_tls_or_a_proxy_that_terminates_it(tmp_path, certificate):
+def test_a_non_loopback_address_needs_tls_and_a_proxy_a_loopback_api(tmp_path, certificate):
     config = tmp_path / "rig.toml"
     config.write_text(TOKENS)
     args = ["serve", "--config", str(config), "--host", "10.255.255.1", "--port", "8443"]
@@ -76,11 +76,14 @@ def test_a_non_loopback_address_needs_tls_or_a_proxy_that_terminates_it(tmp_path
     assert "both --tls-cert and --tls-key" in half.stderr
     config.write_text(TOKENS + '[server]\ntrusted_proxy = "10.255.255.2"\n')
     proxied = helixlab(*args, "--data-dir", str(tmp_path / "data"))
-    # past the transport's check: only the address itself is missing on this machine
-    assert "in the clear" not in proxied.stderr
-    assert "behind the TLS-terminating proxy at 10.255.255.2" in proxied.stderr
-    assert "cannot listen on 10.255.255.1" in proxied.stderr
+    # behind a proxy, in the clear on loopback only: every interface would be readable
     assert proxied.returncode == 2
+    assert "in the clear behind [server] trusted_proxy" in proxied.stderr
+    assert "loopback only" in proxied.stderr
+    config.write_text(TOKENS + '[server]\ntrusted_proxy = "0.0.0.0/0"\n')
+    everyone = helixlab(*args, "--data-dir", str(tmp_path / "data"))
+    assert everyone.returncode == 2
+    assert "'0.0.0.0/0' is every address" in everyone.stderr
 
 
 def test_bad_tls_files_are_said_before_anything_starts(tmp_path, certificate):
