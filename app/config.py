@@ -411,6 +411,9 @@ class ServerConfig(Model):
 
     tokens: list[TokenConfig] = []
     cors_origins: list[str] = []  # closed by default
+    # the names the server answers to besides loopback's and the address it is bound to (the
+    # Host header; any other is refused, 421: `app/api_process/hosts.py`)
+    hosts: list[Annotated[str, Field(max_length=253, pattern=r"^[A-Za-z0-9.:\[\]-]+$")]] = []
     video_segment_s: Positive = 2.0  # a kill loses at most this much video
     # ffv1: lossless, 7 ms a frame of 576 × 740 here; mjpg: JPEG at `video_quality`, a fifth of
     # that and half the size at 95 (RMS error 1.8 grey levels, under the sensor's noise)

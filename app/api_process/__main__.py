@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     from app.protocol import rig_socket
 
     socket_path = rig_socket(args.data_dir)
-    app = create_app(config, args.data_dir, socket_path, priority=priority)
+    app = create_app(config, args.data_dir, socket_path, priority=priority, bound_host=args.host)
     scheme = "https" if config.server.tls_certfile else "http"
     say(f"{priority}; serving {scheme}://{args.host}:{args.port} for the rig at {socket_path}")
     transport = uvicorn_transport(config.server)

@@ -28,6 +28,7 @@ from app.api_process import routes, ws
 from app.api_process.access import Access
 from app.api_process.context import COMMANDS_IN_FLIGHT, Api
 from app.api_process.guard import RequestGuard
+from app.api_process.hosts import HostGuard, allowed_names
 from app.api_process.link import RigLink
 from app.api_process.video import VideoHub
 from app.api_process.web import web_root
@@ -65,6 +66,7 @@ def create_app(
     *,
     priority: str = "as started",
     rig_timeout_s: float = RIG_TIMEOUT_S,
+    bound_host: str = "127.0.0.1",
 ) -> FastAPI:
     api = Api(config, data_root, RigLink(rig_socket, config.server.display_fps), priority)
 
@@ -93,6 +95,7 @@ def create_app(
     app.state.access = Access(config.server.tokens)
     origins = config.server.cors_origins
     app.add_middleware(RequestGuard, access=app.state.access, origins=origins)
+    app.add_middleware(HostGuard, names=allowed_names(config.server.hosts, bound_host))
     if origins:
         app.add_middleware(
             CORSMiddleware,

@@ -23,7 +23,7 @@ from websockets.exceptions import ConnectionClosed
 from app.client import Client, ClientError
 from tests.console import HELIXLAB
 from tests.polling import wait_for
-from tests.servers import REALTIME, free_port, kill_9, start_server
+from tests.servers import REALTIME, free_port, kill_9, start_server, stop_server
 
 pytestmark = REALTIME  # served on the wall clock or watched by a supervisor
 
@@ -230,3 +230,20 @@ def test_after_a_crash_queued_campaigns_wait_for_an_operator(tmp_path, port):
     assert state["mode"] == "IDLE"
     assert state["active_campaign"] is None
     assert statuses == {first: "interrupted", second: "paused"}
+
+
+def test_the_served_api_answers_to_its_names_only(tmp_path):
+    """DNS rebinding against `helixlab serve` as it starts: another name is 421, whatever its
+    Origin says; loopback's names and the configured `[server] hosts` answer."""
+    config = tmp_path / "rig.toml"
+    config.write_text('[server]\nhosts = ["rig.lab.example"]\n')
+    port = free_port()
+    server = start_server(tmp_path / "data", port, config=config)
+    try:
+        url = f"http://127.0.0.1:{port}/api/v1"
+        rebound = {"Host": f"rebind.example:{port}", "Origin": f"http://rebind.example:{port}"}
+        assert httpx.post(f"{url}/lock", json={"force": True}, headers=rebound).status_code == 421
+        for name in (f"localhost:{port}", f"rig.lab.example:{port}", "rig.lab.example"):
+            assert httpx.get(f"{url}/state", headers={"Host": name}).status_code == 200
+    finally:
+        stop_server(server)

@@ -36,7 +36,9 @@ def client_for(tmp_path, **config) -> Iterator[TestClient]:
     rig_config = RigConfig.model_validate(config)
     with (
         RigHost(rig_config, tmp_path, virtual_time=True) as rig,
-        TestClient(create_app(rig_config, tmp_path, rig.socket_path)) as client,
+        TestClient(
+            create_app(rig_config, tmp_path, rig.socket_path), base_url="http://127.0.0.1"
+        ) as client,
     ):
         yield client
 
@@ -88,7 +90,7 @@ def test_a_held_lock_is_taken_only_by_force_and_that_is_recorded(client):
     assert client.post("/api/v1/lock", json={"holder": "other"}).status_code == 409
     forced = client.post("/api/v1/lock", json={"holder": "other", "force": True})
     assert forced.status_code == 200
-    with client.websocket_connect("/api/v1/ws/telemetry") as ws:
+    with client.websocket_connect("ws://127.0.0.1/api/v1/ws/telemetry") as ws:
         client.post("/api/v1/lock", json={"holder": "third", "force": True})
         kinds = set()
         for _ in range(200):
@@ -238,7 +240,7 @@ def test_a_jog_lasts_while_it_is_resent_and_only_for_the_lock_holder(client):
         assert client.post("/api/v1/jog", json=jog, headers=control).json() == {"mode": "JOG"}
         time.sleep(0.1)
     assert client.get("/api/v1/state").json()["mode"] == "JOG"
-    with client.websocket_connect("/api/v1/ws/telemetry") as ws:
+    with client.websocket_connect("ws://127.0.0.1/api/v1/ws/telemetry") as ws:
         field = next(
             m["field"] for m in (ws.receive_json() for _ in range(50)) if m["type"] == "telemetry"
         )
@@ -251,7 +253,7 @@ def test_a_jog_lasts_while_it_is_resent_and_only_for_the_lock_holder(client):
 
 def test_the_telemetry_carries_the_live_numbers_while_hovering(client):
     control = locked(client)
-    with client.websocket_connect("/api/v1/ws/telemetry") as ws:
+    with client.websocket_connect("ws://127.0.0.1/api/v1/ws/telemetry") as ws:
         first = next(m for m in (ws.receive_json() for _ in range(50)) if m["type"] == "telemetry")
         assert first["live"] == {}  # IDLE: nothing to say
         client.post("/api/v1/start", headers=control)
@@ -403,13 +405,13 @@ def test_control_is_refused_while_a_campaign_runs_and_stop_aborts_it(client):
 
 
 def test_websocket_telemetry_and_video(client):
-    with client.websocket_connect("/api/v1/ws/telemetry?every=2") as ws:
+    with client.websocket_connect("ws://127.0.0.1/api/v1/ws/telemetry?every=2") as ws:
         frames = [m for m in (ws.receive_json() for _ in range(10)) if m["type"] == "telemetry"]
     assert frames
     numbers = [m["frame"] for m in frames]
     assert numbers == sorted(set(numbers))  # the latest each time, never twice, never back
     assert {"mode", "estimate", "field", "coil_current_amplitude_a"} <= set(frames[0])
-    with client.websocket_connect("/api/v1/ws/video?overlay_on=true") as ws:
+    with client.websocket_connect("ws://127.0.0.1/api/v1/ws/video?overlay_on=true") as ws:
         data = ws.receive_bytes()
     (frame,) = struct.unpack(">Q", data[:8])  # the frame's number, then its JPEG
     assert frame >= frames[-1]["frame"]  # a frame made since
@@ -420,9 +422,9 @@ def test_websocket_telemetry_and_video(client):
 def test_each_frame_shown_is_encoded_once_for_every_client(client):
     """Three video clients read the same frames: the same JPEG bytes, made once a frame."""
     with (
-        client.websocket_connect("/api/v1/ws/video") as first,
-        client.websocket_connect("/api/v1/ws/video") as second,
-        client.websocket_connect("/api/v1/ws/video") as third,
+        client.websocket_connect("ws://127.0.0.1/api/v1/ws/video") as first,
+        client.websocket_connect("ws://127.0.0.1/api/v1/ws/video") as second,
+        client.websocket_connect("ws://127.0.0.1/api/v1/ws/video") as third,
     ):
         received = [{}, {}, {}]
         while not set(received[0]) & set(received[1]) & set(received[2]):
@@ -439,9 +441,9 @@ def test_each_frame_shown_is_encoded_once_for_every_client(client):
 
 def test_websockets_need_a_token_when_tokens_are_configured(tmp_path):
     with client_for(tmp_path, server={"tokens": TOKENS}) as client:
-        with pytest.raises(Exception), client.websocket_connect("/api/v1/ws/telemetry") as ws:  # noqa: B017, PT011
+        with pytest.raises(Exception), client.websocket_connect("ws://127.0.0.1/api/v1/ws/telemetry") as ws:  # noqa: B017, PT011
             ws.receive_json()
-        with client.websocket_connect(f"/api/v1/ws/telemetry?token={OBSERVER}") as ws:
+        with client.websocket_connect(f"ws://127.0.0.1/api/v1/ws/telemetry?token={OBSERVER}") as ws:
             assert ws.receive_json()["type"] in ("telemetry", "event")
 
 
@@ -481,7 +483,7 @@ def test_the_state_offers_exactly_the_transitions_of_the_mode_table(client):
     assert state["mode"] == "IDLE"
     from_table = {t.value for (m, t) in TRANSITIONS if m == Mode.IDLE}
     assert set(state["allowed"]) == from_table == {"initialize", "follow", "jog", "start", "stop"}
-    with client.websocket_connect("/api/v1/ws/telemetry") as ws:
+    with client.websocket_connect("ws://127.0.0.1/api/v1/ws/telemetry") as ws:
         message = next(m for m in (ws.receive_json() for _ in range(5)) if m["type"] == "telemetry")
     assert set(message["allowed"]) == from_table
     headers = locked(client)
@@ -553,7 +555,9 @@ def test_the_api_connects_again_by_itself_when_the_rigs_connection_drops(tmp_pat
     config = RigConfig()
     with (
         RigHost(config, tmp_path, virtual_time=True) as rig,
-        TestClient(create_app(config, tmp_path, rig.socket_path)) as client,
+        TestClient(
+            create_app(config, tmp_path, rig.socket_path), base_url="http://127.0.0.1"
+        ) as client,
     ):
         control = locked(client)
         (first,) = rig.sessions

@@ -146,13 +146,13 @@ def test_another_sites_page_can_neither_post_nor_open_a_websocket(client):
     assert client.post("/api/v1/lock", headers=evil).status_code == 403
     with (
         pytest.raises(WebSocketDisconnect) as refused,
-        client.websocket_connect("/api/v1/ws/telemetry", headers=evil) as ws,
+        client.websocket_connect("ws://127.0.0.1/api/v1/ws/telemetry", headers=evil) as ws,
     ):
         ws.receive_json()
     assert refused.value.code == 1008
-    ours = {"Origin": "http://testserver"}  # the server's own pages
+    ours = {"Origin": "http://127.0.0.1"}  # the server's own pages
     assert client.post("/api/v1/lock", headers=ours).status_code == 200
-    with client.websocket_connect("/api/v1/ws/telemetry", headers=ours) as ws:
+    with client.websocket_connect("ws://127.0.0.1/api/v1/ws/telemetry", headers=ours) as ws:
         assert ws.receive_json()["type"] in ("telemetry", "event")
 
 
@@ -183,7 +183,7 @@ def test_memory_stays_flat_after_campaigns():
 @pytest.mark.parametrize("every", ["abc", "0", "1000000000", "-1"])
 def test_a_bad_decimation_is_a_clear_refusal(client, every):
     with (
-        client.websocket_connect(f"/api/v1/ws/telemetry?every={every}") as ws,
+        client.websocket_connect(f"ws://127.0.0.1/api/v1/ws/telemetry?every={every}") as ws,
         pytest.raises(WebSocketDisconnect) as refused,
     ):
         ws.receive_json()
@@ -244,3 +244,21 @@ def test_a_read_only_rig_refuses_to_initialize_since_it_could_not_record(tmp_pat
         assert reply.status_code == 507
         assert "read-only: the data disk has" in reply.json()["detail"]
         assert client.get("/api/v1/state").json()["mode"] == "IDLE"
+
+
+def test_dns_rebinding_is_refused_for_http_and_websockets(client):
+    """The audit's case: a page whose name re-resolves to 127.0.0.1 sends Host and Origin both
+    its own name: same site to an origin check, refused by the name."""
+    rebound = {"Host": "rebind.example:8000", "Origin": "http://rebind.example:8000"}
+    taken = client.post("/api/v1/lock", json={"force": True}, headers=rebound)
+    assert taken.status_code == 421
+    assert "rebind.example" in taken.json()["detail"]
+    assert client.get("/api/v1/state", headers=rebound).status_code == 421
+    with (
+        pytest.raises(WebSocketDisconnect) as refused,
+        client.websocket_connect("ws://rebind.example:8000/api/v1/ws/telemetry") as ws,
+    ):
+        ws.receive_json()
+    assert refused.value.code == 1008
+    for name in ("localhost:8000", "127.0.0.1", "[::1]:8000"):  # loopback's names answer
+        assert client.get("/api/v1/state", headers={"Host": name}).status_code == 200
