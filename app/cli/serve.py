@@ -38,6 +38,7 @@ from app.config import RigConfig, load_config
 from app.hardware_chain import hardware_chain, refusal
 from app.presets import resolved
 from app.records.secrets_redacted import tighten
+from app.supervisor.claims import claim_all
 
 
 def register(commands: Any) -> None:
@@ -157,13 +158,18 @@ def run(args: argparse.Namespace) -> int:
         say(f"SAFETY WAIVED: {waiver}")
     say(f"the API: {check_transport(config.server, args.host)}")
     root = usable_data_root(data_root(args.data_dir))
-    check_port(args.host, args.port)
-    if not args.no_supervisor:
-        from app.supervisor.process import supervise
+    claims = claim_all(config, root.resolve())  # before any priority, catalog or instrument
+    try:
+        check_port(args.host, args.port)
+        if not args.no_supervisor:
+            from app.supervisor.process import supervise
 
-        rig, api = rig_command(args, root), api_command(args, root)
-        return supervise(rig, api, config, root, virtual_time=args.virtual_time)
-    return in_one_process(config, root, args.host, args.port, args.virtual_time)
+            rig, api = rig_command(args, root), api_command(args, root)
+            return supervise(rig, api, config, root, virtual_time=args.virtual_time)
+        return in_one_process(config, root, args.host, args.port, args.virtual_time)
+    finally:
+        for held in claims:
+            held.release()
 
 
 def in_one_process(config: RigConfig, root: Path, host: str, port: int, virtual_time: bool) -> int:

@@ -21,7 +21,7 @@ from websockets.asyncio.client import connect
 from websockets.exceptions import ConnectionClosed
 
 from app.client import Client, ClientError
-from tests.console import HELIXLAB
+from tests.console import HELIXLAB, helixlab
 from tests.polling import wait_for
 from tests.servers import REALTIME, free_port, kill_9, start_server, stop_server
 
@@ -247,3 +247,43 @@ def test_the_served_api_answers_to_its_names_only(tmp_path):
             assert httpx.get(f"{url}/state", headers={"Host": name}).status_code == 200
     finally:
         stop_server(server)
+
+
+def test_a_second_serve_is_refused_before_it_touches_the_running_one(tmp_path, port):
+    """Same data directory: refused in one line naming the running one, before its priority,
+    the catalog or an instrument; the running rig goes on (same rig process, frames counting,
+    its run still recording)."""
+    server = start_server(tmp_path, port)
+    try:
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}/api/v1", timeout=10) as api:
+            run_id = recording_run(api)
+            rig_pid = api.get("/state").json()["processes"]["rig"]["pid"]
+            frame = api.get("/state").json()["frame"]
+            second = helixlab("serve", "--data-dir", str(tmp_path), "--port", str(free_port()))
+            assert second.returncode == 2
+            (said,) = [line for line in second.stderr.splitlines() if "in use" in line]
+            assert f"the data directory {tmp_path.resolve()} is in use" in said
+            assert f"pid {server.pid}" in said
+            state = api.get("/state").json()
+            assert state["processes"]["rig"]["pid"] == rig_pid
+            wait_for(lambda: api.get("/state").json()["frame"] > frame + 10)
+            assert api.get(f"/runs/{run_id}").json()["status"] == "running"
+    finally:
+        stop_server(server)
+
+
+def test_an_instrument_held_by_another_serve_is_refused_by_name(tmp_path):
+    from app.supervisor.claims import claim, instrument_lock
+
+    what = "the DAQ device Dev1 (127.0.0.1:9)"
+    held = claim(what, instrument_lock(what), "pid 1, the other rig")
+    try:
+        config = tmp_path / "rig.toml"
+        config.write_text('[coils]\nbackend = "daqmx-grpc"\ngrpc_address = "127.0.0.1:9"\n')
+        refused = helixlab("serve", "--config", str(config), "--data-dir", str(tmp_path / "d"))
+        assert refused.returncode == 2
+        assert f"{what} is in use by another helixlab serve (pid 1, the other rig)" in (
+            refused.stderr
+        )
+    finally:
+        held.release()

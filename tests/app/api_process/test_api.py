@@ -441,7 +441,8 @@ def test_each_frame_shown_is_encoded_once_for_every_client(client):
 
 def test_websockets_need_a_token_when_tokens_are_configured(tmp_path):
     with client_for(tmp_path, server={"tokens": TOKENS}) as client:
-        with pytest.raises(Exception), client.websocket_connect("ws://127.0.0.1/api/v1/ws/telemetry") as ws:  # noqa: B017, PT011
+        telemetry = "ws://127.0.0.1/api/v1/ws/telemetry"
+        with pytest.raises(Exception), client.websocket_connect(telemetry) as ws:  # noqa: B017, PT011
             ws.receive_json()
         with client.websocket_connect(f"ws://127.0.0.1/api/v1/ws/telemetry?token={OBSERVER}") as ws:
             assert ws.receive_json()["type"] in ("telemetry", "event")
