@@ -147,6 +147,10 @@ class JogArgs(Args):
     rate_hz: float = Field(ge=0, le=500)
     tilt_y_deg: float = Field(0.0, ge=-89, le=89)
     tilt_z_deg: float = Field(0.0, ge=-89, le=89)
+    # the press it belongs to: a number that grows with each new press (the panel: the time it
+    # began, in ms since 1970); once a press has left JOG (released, the dead-man, a fault)
+    # its late jogs, and any of an older press, are refused (409)
+    press: int = Field(ge=1, le=2**53)
 
 
 SETTINGS_SECTIONS: dict[str, type[BaseModel]] = {

@@ -41,6 +41,7 @@ class Jog:
     rate_hz: float
     tilt_y_deg: float = 0.0
     tilt_z_deg: float = 0.0
+    press: int | None = None  # the press it belongs to (`app.protocol.JogArgs`); None: no check
 
 
 @dataclass(frozen=True)

@@ -49,7 +49,7 @@ from app.loop.control import (
     steering_sign,
 )
 from app.loop.field import FieldCommand, FieldSynthesis, rotation_frequency_hz
-from app.loop.jog import DeadMan, check_jog_rate, jog_tilt
+from app.loop.jog import DeadMan, check_jog_rate, check_press, jog_tilt
 from app.loop.modes import Mode, TransitionRefusedError, next_mode
 from app.loop.path import Path, PathFollower
 from app.loop.telemetry import Event, Message, Snapshot, Vector
@@ -93,6 +93,7 @@ class Engine:
         self._follower: PathFollower | None = None  # FOLLOW's reference, as such
         self._jog_field = FieldCommand()  # JOG's, from the operator's last command
         self.dead_man = DeadMan()
+        self._jog_press = 0  # the last press a jog was taken from (`app.loop.jog.check_press`)
         self._threshold_mm = config.control.threshold_mm
         self._deadline_s = math.inf
         self._initialized_at_s = 0.0
@@ -398,8 +399,10 @@ class Engine:
             return self.mode
         target = next_mode(self.mode, TRANSITION_OF[type(command)])
         if isinstance(command, Jog):
+            press = check_press(self.mode, self._jog_press, command.press)
             check_jog_rate(self._config, command.rate_hz)
             tilt = jog_tilt(self._config, command.tilt_y_deg, command.tilt_z_deg)
+            self._jog_press = press  # taken: every check passed
             self._jog_field = self._drive_field(command.rate_hz, *tilt)
             self.dead_man.press()
             if self.mode == Mode.JOG:

@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable
 
 from app.config import RigConfig
+from app.loop.modes import Mode, Transition, TransitionRefusedError
 
 RELEASE_S = 0.25  # no jog command for this long: back to hover
 
@@ -45,6 +46,28 @@ def jog_tilt(config: RigConfig, tilt_y_deg: float, tilt_z_deg: float) -> tuple[f
             f"a jog tilt of {lean_deg:.3g}° is beyond the control's maximum, {maximum_deg:.3g}°"
         )
     return tilt_y, tilt_z
+
+
+class StaleJogError(TransitionRefusedError):
+    """A jog of a press that has ended, or of an older one: a late copy (a stalled network,
+    a proxy's retry) must not start the swimmer again after the operator let go."""
+
+    def __init__(self, mode: Mode, press: int) -> None:
+        RuntimeError.__init__(
+            self,
+            f"jog press {press} has ended (released, the dead-man's return to START, or a "
+            "newer press): press again",
+        )
+        self.mode, self.transition = mode, Transition.JOG
+
+
+def check_press(mode: Mode, last_press: int, press: int | None) -> int:
+    """The press now in force; StaleJogError for a jog that belongs to no live press."""
+    if press is None:
+        return last_press
+    if press < last_press or (press == last_press and mode != Mode.JOG):
+        raise StaleJogError(mode, press)
+    return press
 
 
 def check_jog_rate(config: RigConfig, rate_hz: float) -> None:

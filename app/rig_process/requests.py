@@ -216,7 +216,7 @@ class Requests:
 
     def _jog(self, session: Session, request_id: Any, op: Op, args: JogArgs) -> None:
         self._no_campaign()
-        command = Jog(args.rate_hz, args.tilt_y_deg, args.tilt_z_deg)
+        command = Jog(args.rate_hz, args.tilt_y_deg, args.tilt_z_deg, args.press)
         self._engine(session, request_id, command)
 
     def _transition(self, session: Session, request_id: Any, op: Op, _: None) -> None:

@@ -53,6 +53,8 @@ export function JogPad({ can, allowed }) {
   const [sending, setSending] = useState(null); // the command being resent, or null
   const held = useRef(new Set());
   const jogging = useRef(false);
+  const press = useRef(0); // this press's number (its start, in ms): the rig refuses late copies
+  const inFlight = useRef(false); // never two jogs in flight: a late one cannot follow a release
   const limitsRef = useRef(null);
   limitsRef.current = limits;
 
@@ -92,16 +94,22 @@ export function JogPad({ can, allowed }) {
         release();
       }
       if (!axes && held.current.size) axes = fromKeys(held.current);
-      if (!axes) return;
-      const command = jogCommand(lim, ...axes);
+      if (!axes || inFlight.current) return;
+      if (!jogging.current) press.current = Math.max(Date.now(), press.current + 1);
+      const command = { ...jogCommand(lim, ...axes), press: press.current };
       jogging.current = true;
       setSending(command);
-      call("POST", "/jog", command).catch((error) => {
-        jogging.current = false;
-        held.current.clear();
-        setSending(null);
-        notify(error.message);
-      });
+      inFlight.current = true;
+      call("POST", "/jog", command).then(
+        () => { inFlight.current = false; },
+        (error) => {
+          inFlight.current = false;
+          jogging.current = false;
+          held.current.clear();
+          setSending(null);
+          notify(error.message);
+        },
+      );
     };
     const timer = setInterval(tick, RESEND_MS);
     const hidden = () => document.hidden && release();

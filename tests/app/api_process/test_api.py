@@ -228,7 +228,7 @@ def test_a_jog_lasts_while_it_is_resent_and_only_for_the_lock_holder(client):
     # the test's 1 s of wall time can be 30 s of the swimmer's; rising at 3 Hz it had left the
     # view on a fast day (lost tracking: FAULT), whatever the jog did right
     hover_hz = RigConfig().drive.f_hover_hz
-    jog = {"rate_hz": hover_hz, "tilt_y_deg": 5.0, "tilt_z_deg": -2.0}
+    jog = {"rate_hz": hover_hz, "tilt_y_deg": 5.0, "tilt_z_deg": -2.0, "press": 1_000}
     assert client.post("/api/v1/jog", json=jog).status_code == 423
     control = locked(client)
     assert client.post("/api/v1/start", headers=control).json() == {"mode": "START"}
@@ -249,6 +249,16 @@ def test_a_jog_lasts_while_it_is_resent_and_only_for_the_lock_holder(client):
     released = time.monotonic()  # the key let go: nothing more is sent
     wait_for(lambda: client.get("/api/v1/state").json()["mode"] == "START")
     assert time.monotonic() - released < 2.0
+    # late copies of a press that has left JOG (a stalled network, a proxy's retry) are refused
+    late = client.post("/api/v1/jog", json=jog, headers=control)
+    assert late.status_code == 409
+    assert "press 1000 has ended" in late.json()["detail"]["message"]
+    pressed = jog | {"press": 1_001}  # a new press jogs
+    assert client.post("/api/v1/jog", json=pressed, headers=control).json() == {"mode": "JOG"}
+    assert client.post("/api/v1/start", headers=control).json() == {"mode": "START"}  # let go
+    for stale in (pressed, jog):  # that press's late copy, and an older press's
+        assert client.post("/api/v1/jog", json=stale, headers=control).status_code == 409
+    assert client.get("/api/v1/state").json()["mode"] == "START"
 
 
 def test_the_telemetry_carries_the_live_numbers_while_hovering(client):
