@@ -398,6 +398,11 @@ def rig_socket(data_root: Path) -> Path:
     return runtime_directory() / f"rig-{name}.sock"
 
 
+# In the data root, the path of the socket its rig listens on, written by the rig: found from a
+# shell whose runtime directory is not the service's (`helixlab estop`).
+SOCKET_POINTER = ".rig-socket"
+
+
 def peer_credentials(sock: socket.socket) -> tuple[int, int, int]:
     """The other end's process, user and group, as the kernel saw them when it connected."""
     raw = sock.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, CREDENTIALS.size)
@@ -407,6 +412,11 @@ def peer_credentials(sock: socket.socket) -> tuple[int, int, int]:
 
 def same_user(sock: socket.socket) -> bool:
     return peer_credentials(sock)[1] == os.getuid()
+
+
+def trusted_client(sock: socket.socket) -> bool:
+    """This user, or root (who may stop any rig: `helixlab estop` from a root shell)."""
+    return peer_credentials(sock)[1] in (os.getuid(), 0)
 
 
 @dataclass(frozen=True)
@@ -420,15 +430,18 @@ class Handshake:
     receiver: Receiver
 
 
-def connect(path: Path, client: str, timeout_s: float = 5.0) -> Handshake:
+def connect(
+    path: Path, client: str, timeout_s: float = 5.0, rig_uid: int | None = None
+) -> Handshake:
     """Connect to the rig at `path` and shake hands (blocking). OSError if nothing answers,
-    RigError if it refuses."""
+    RigError if it refuses. The rig must run as this user, or as `rig_uid` (root's shell
+    stopping a service's rig)."""
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     fds: list[int] = []
     try:
         sock.settimeout(timeout_s)
         sock.connect(str(path))
-        if not same_user(sock):
+        if peer_credentials(sock)[1] != (os.getuid() if rig_uid is None else rig_uid):
             raise RigError(ErrorKind.PROTOCOL, f"{path} is served by another user")
         hello = {"type": "hello", "protocol": PROTOCOL_VERSION, "client": client}
         sock.sendall(encode(hello))

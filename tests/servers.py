@@ -43,6 +43,7 @@ def start_server(
     tls: tuple[Path, Path] | None = None,
     helixlab: Path = HELIXLAB,
     cwd: Path | None = None,
+    env: dict[str, str] | None = None,
 ) -> subprocess.Popen:
     """The server, once its API answers for the rig (AssertionError with its log otherwise).
     Its stderr goes to a file, `server.log_path`, not a pipe: a pipe nobody reads would block a
@@ -50,7 +51,8 @@ def start_server(
     Supervised, the process returned is the supervisor's; `rig_pid(it)` and `api_pid(it)` are
     its children's, and it is returned once the supervisor is armed (the rig's loop runs and
     its heartbeat is watched). `tls`: a certificate and its key, served over HTTPS (and waited
-    for so). `helixlab`, `cwd`: another installation's console script, run from elsewhere."""
+    for so). `helixlab`, `cwd`: another installation's console script, run from elsewhere;
+    `env`: variables set for the server alone (as a service unit sets them)."""
     arguments = ["serve", "--data-dir", str(data_dir), "--port", str(port)]
     if tls is not None:
         arguments += ["--tls-cert", str(tls[0]), "--tls-key", str(tls[1])]
@@ -61,7 +63,10 @@ def start_server(
     if config is not None:
         arguments += ["--config", str(config)]
     with tempfile.NamedTemporaryFile(prefix="helixlab-serve-", suffix=".log", delete=False) as log:
-        server = subprocess.Popen([str(helixlab), *arguments], stdout=log, stderr=log, cwd=cwd)
+        server = subprocess.Popen(
+            [str(helixlab), *arguments], stdout=log, stderr=log, cwd=cwd,
+            env=None if env is None else os.environ | env,
+        )  # fmt: skip
     server.log_path = Path(log.name)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from app.config import RigConfig
-from app.protocol import PROTOCOL_VERSION, FrameRing, rig_socket
+from app.protocol import PROTOCOL_VERSION, SOCKET_POINTER, FrameRing, rig_socket
 from app.rig_process.publisher import Publisher, telemetry_message
 from app.rig_process.requests import Requests
 from app.rig_process.service import RigService
@@ -43,6 +43,7 @@ class RigHost:
                 self.requests,
                 self.publisher.unsubscribe,
             )
+            point_to(data_root, self.listener.path)
         except BaseException:
             self.service.close()
             raise
@@ -140,3 +141,13 @@ def describe(service: RigService, priority: str) -> dict[str, Any]:
         "process": {"pid": os.getpid(), "priority": priority},
         "virtual_time": service.virtual_time,
     }
+
+
+def point_to(data_root: Path, socket_path: Path) -> None:
+    """The socket's path into the data root (`SOCKET_POINTER`), replaced whole: a shell that
+    knows the data root finds the rig whatever its runtime directory."""
+    pointer = data_root / SOCKET_POINTER
+    written = pointer.with_name(pointer.name + ".new")
+    written.write_text(str(socket_path))
+    written.chmod(0o600)
+    written.replace(pointer)

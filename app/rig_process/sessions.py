@@ -25,7 +25,7 @@ from app.protocol import (
     Receiver,
     RigError,
     encode,
-    same_user,
+    trusted_client,
 )
 
 log = logging.getLogger(__name__)
@@ -159,8 +159,8 @@ class Listener:
     def _handshake(self, connection: socket.socket) -> None:
         """Another user, another protocol version or no hello in time: refused and closed."""
         try:
-            if not same_user(connection):
-                _refuse(connection, "only the user running helixlab may connect")
+            if not trusted_client(connection):
+                _refuse(connection, "only the user running helixlab (or root) may connect")
                 return
             connection.settimeout(HANDSHAKE_TIMEOUT_S)
             receiver = Receiver(connection)

@@ -107,7 +107,7 @@ def test_another_user_is_refused_by_its_peer_credentials(rig):
         os.close(read_end)
         os.chmod(rig.socket_path.parent, 0o700)
         os.chmod(rig.socket_path, 0o600)
-    assert said == "only the user running helixlab may connect"
+    assert said == "only the user running helixlab (or root) may connect"
 
 
 def test_a_second_rig_on_the_same_data_directory_is_refused(rig):

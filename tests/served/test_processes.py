@@ -5,6 +5,7 @@ noticing; the E-STOP reaches the rig in one message, past a blocked engine, and 
 with the API stopped; nothing a client does trips the supervisor; clients see the display's
 rate whatever the camera's, while the recording keeps every frame."""
 
+import contextlib
 import csv
 import getpass
 import json
@@ -194,9 +195,14 @@ def _answer(client: httpx.Client, lock: dict[str, str]) -> dict | None:
 
 
 def test_e_stop_from_a_shell_reaches_the_rig_with_the_api_stopped(tmp_path):
+    """The server run as the service unit runs it (its runtime directory its own, not the
+    shell's); the E-STOP from the operator's shell finds it by the data root."""
     port = free_port()
     data = tmp_path / "data"
-    server = start_server(data, port, virtual_time=False)
+    service_run = tmp_path / "run-helixlab"
+    service_run.mkdir(mode=0o700)
+    runtime = {"HELIXLAB_RUNTIME_DIR": str(service_run)}
+    server = start_server(data, port, virtual_time=False, env=runtime)
     try:
         with api(port) as client:
             client.post("/start", headers=locked(client)).raise_for_status()
@@ -224,6 +230,40 @@ def test_e_stop_from_a_shell_reaches_the_rig_with_the_api_stopped(tmp_path):
     )  # fmt: skip
     assert nobody.returncode == 1
     assert "no rig answers" in nobody.stdout
+    assert "Traceback" not in nobody.stdout + nobody.stderr
+
+
+def test_e_stop_from_another_users_shell_is_one_line_not_a_traceback(tmp_path):
+    """`nobody` can read neither the data root nor the runtime directory: said, exit 1."""
+    import argparse
+    import traceback
+
+    from app.cli.estop import run
+
+    data = tmp_path / "data"
+    data.mkdir(mode=0o700)
+    (data / ".rig-socket").write_text(str(tmp_path / "rig.sock"))
+    read_end, write_end = os.pipe()
+    child = os.fork()
+    if child == 0:  # as `nobody`, in a fork: nothing to exec from wherever the clone is
+        code = 2
+        with os.fdopen(write_end, "w") as out, contextlib.redirect_stdout(out):
+            try:
+                os.setgid(65534)
+                os.setuid(65534)
+                os.environ.pop("HELIXLAB_RUNTIME_DIR", None)
+                os.environ.pop("XDG_RUNTIME_DIR", None)
+                code = run(argparse.Namespace(data_dir=data))
+            except BaseException:
+                out.write(traceback.format_exc())
+        os._exit(code)
+    os.close(write_end)
+    _, status = os.waitpid(child, 0)
+    with os.fdopen(read_end) as said:
+        out = said.read()
+    assert os.waitstatus_to_exitcode(status) == 1, out
+    assert "no rig answers" in out
+    assert "Traceback" not in out
 
 
 @pytest.fixture
