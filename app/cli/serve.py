@@ -165,7 +165,11 @@ def run(args: argparse.Namespace) -> int:
             from app.supervisor.process import supervise
 
             rig, api = rig_command(args, root), api_command(args, root)
-            return supervise(rig, api, config, root, virtual_time=args.virtual_time)
+            tls = args.tls_cert is not None or config.server.tls_certfile is not None
+            return supervise(
+                rig, api, config, root, virtual_time=args.virtual_time,
+                api_address=(args.host, args.port, tls),
+            )  # fmt: skip
         return in_one_process(config, root, args.host, args.port, args.virtual_time)
     finally:
         for held in claims:

@@ -28,6 +28,7 @@ from app import journal
 from app.config import RigConfig
 from app.records.catalog import Catalog
 from app.records.recovery import recover_runs
+from app.supervisor.api_ping import ApiPing
 from app.supervisor.heartbeat import FD_VARIABLE, MESSAGE, HeartbeatMonitor
 from app.supervisor.priority import raise_priority
 from app.supervisor.safe_outputs import make_outputs_safe, preload
@@ -64,16 +65,22 @@ def _start(name: str, command: Sequence[str], **options: object) -> subprocess.P
 class ApiChild:
     """The API's process, started again whenever it dies (the rig and the experiment go on)."""
 
-    def __init__(self, command: Sequence[str]) -> None:
+    def __init__(self, command: Sequence[str], ping: ApiPing | None = None) -> None:
         self.command = list(command)
         self.process = _start("API", self.command)
         self.started_s = time.monotonic()
         self.quick_deaths = 0
         self.restart_at_s: float | None = None
+        self.ping = ping
 
     def keep_running(self, now_s: float) -> None:
         if self.restart_at_s is None:
             code = self.process.poll()
+            hung_s = None if self.ping is None else self.ping.hung_for_s(now_s)
+            if code is None and hung_s is not None:
+                say(f"the API has not answered for {hung_s:.1f} s: killed")
+                self.process.kill()  # works on a stopped process too
+                code = self.process.wait()
             if code is None:
                 return
             quick = now_s - self.started_s < API_STEADY_S
@@ -84,8 +91,12 @@ class ApiChild:
         if now_s >= self.restart_at_s:
             self.process = _start("API", self.command)
             self.started_s, self.restart_at_s = now_s, None
+            if self.ping is not None:
+                self.ping.restarted()
 
     def stop(self) -> None:
+        if self.ping is not None:
+            self.ping.stop()
         if self.process.poll() is None:
             self.process.terminate()
             try:
@@ -102,6 +113,7 @@ def supervise(
     data_root: Path,
     *,
     virtual_time: bool = False,
+    api_address: tuple[str, int, bool] | None = None,
 ) -> int:
     """Run the rig (and the API beside it) until the rig ends; 0 when it stopped in order, 1
     when it had to be made safe. Stop signals are only noted (and passed on) until the end: a
@@ -131,7 +143,8 @@ def supervise(
         os.close(write_end)
         os.close(listened)
         say("outputs are made safe if the rig's process dies or hangs")
-        api = ApiChild(api_command)
+        ping = None if api_address is None else ApiPing(*api_address)
+        api = ApiChild(api_command, ping)
         try:
             cause = _watch(rig, api, read_end, monitor, received, Words(said))
             code = rig.returncode

@@ -412,3 +412,62 @@ def _count_for(port: int, seconds: float) -> tuple[list[int], list[int], list[in
         return lists
 
     return asyncio.run(main())
+
+
+def test_a_hung_api_is_killed_and_started_again_while_the_rig_goes_on(tmp_path):
+    """SIGSTOP of the API (as a wedged event loop would be): its port still accepts, nothing
+    answers; the supervisor's ping finds it within its bound and starts a new one."""
+    from app.supervisor.api_ping import HUNG_AFTER_S, PING_EVERY_S
+
+    port = free_port()
+    server = start_server(tmp_path / "data", port)
+    try:
+        hung, rig = api_pid(server), rig_pid(server)
+        time.sleep(3 * PING_EVERY_S)  # answering: the supervisor's ping has heard it since
+        os.kill(hung, signal.SIGSTOP)
+        bound_s = HUNG_AFTER_S + 2 * PING_EVERY_S + 10.0  # and a new API's start
+        wait_for(lambda: api_pid(server) != hung, timeout_s=bound_s)
+        with api(port) as client:
+            state = wait_for(lambda: _answer(client, {}), timeout_s=30)
+        assert state["rig_connected"]
+        assert rig_pid(server) == rig
+        assert "the API has not answered for" in server.log_path.read_text()
+        wait_for(lambda: not Path(f"/proc/{hung}").exists(), timeout_s=10)  # killed, reaped
+    finally:
+        stop_server(server)
+
+
+def test_connections_without_a_request_are_closed_and_do_not_hold_up_the_api(tmp_path):
+    """The audit's 4,200 slow connections, each a request's first header lines and no more:
+    the API still answers, each is closed by the server once its headers are late, and the
+    log stays small (no traceback per connection)."""
+    import resource
+    import socket
+
+    from app.api_process.connections import HEADER_TIMEOUT_S
+
+    slow_count = 4_200
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    if hard != resource.RLIM_INFINITY and hard < slow_count + 1_000:
+        pytest.skip(f"this machine allows {hard} open files; the case needs {slow_count + 1000}")
+    resource.setrlimit(resource.RLIMIT_NOFILE, (max(soft, slow_count + 1_000), hard))
+    port = free_port()
+    server = start_server(tmp_path / "data", port)
+    held: list[socket.socket] = []
+    try:
+        for _ in range(slow_count):
+            sock = socket.create_connection(("127.0.0.1", port), timeout=10)
+            sock.sendall(b"GET /api/v1/state HTTP/1.1\r\nHost: 127.0.0.1\r\n")  # never ends
+            held.append(sock)
+        with api(port) as client:
+            assert client.get("/state").status_code == 200
+        opened_at = time.monotonic()
+        for sock in held:  # closed by the server: the read ends
+            sock.settimeout(max(1.0, HEADER_TIMEOUT_S + 10.0 - (time.monotonic() - opened_at)))
+            assert sock.recv(1) == b""
+        assert server.log_path.stat().st_size < 1_000_000
+    finally:
+        for sock in held:
+            sock.close()
+        resource.setrlimit(resource.RLIMIT_NOFILE, (soft, hard))
+        stop_server(server)
