@@ -28,6 +28,7 @@ from app.api_process import routes, ws
 from app.api_process.access import Access
 from app.api_process.context import COMMANDS_IN_FLIGHT, Api
 from app.api_process.guard import RequestGuard
+from app.api_process.headers import SecurityHeaders
 from app.api_process.hosts import HostGuard, allowed_names
 from app.api_process.link import RigLink
 from app.api_process.video import VideoHub
@@ -96,6 +97,7 @@ def create_app(
     origins = config.server.cors_origins
     app.add_middleware(RequestGuard, access=app.state.access, origins=origins)
     app.add_middleware(HostGuard, names=allowed_names(config.server.hosts, bound_host))
+    app.add_middleware(SecurityHeaders)
     if origins:
         app.add_middleware(
             CORSMiddleware,

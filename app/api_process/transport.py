@@ -13,6 +13,7 @@ cannot be loaded is said before anything starts.
 from __future__ import annotations
 
 import ipaddress
+import os
 import ssl
 from pathlib import Path
 from typing import Any
@@ -66,6 +67,7 @@ def check_transport(server: ServerConfig, host: str) -> str:
 
 
 def _load(cert: Path, key: Path) -> None:
+    _private(key)
     context = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
     try:
         context.load_cert_chain(cert, key)
@@ -75,6 +77,22 @@ def _load(cert: Path, key: Path) -> None:
         raise ValueError(
             f"cannot load the certificate {cert} with the key {key}: {error}"
         ) from None
+
+
+def _private(key: Path) -> None:
+    """The key readable by nobody but its owner's group, and owned by this user or root (a
+    key that anyone can read is no key: refused, saying how to fix it)."""
+    try:
+        found = key.stat()
+    except FileNotFoundError:
+        raise ValueError(f"cannot read the TLS files: {key}: no such file") from None
+    if found.st_mode & 0o007:
+        raise ValueError(
+            f"the TLS key {key} is open to every user (mode {found.st_mode & 0o777:o}): "
+            f"chmod 600 {key}"
+        )
+    if found.st_uid not in (os.getuid(), 0):
+        raise ValueError(f"the TLS key {key} belongs to another user (uid {found.st_uid})")
 
 
 def uvicorn_transport(server: ServerConfig) -> dict[str, Any]:

@@ -37,6 +37,7 @@ from app.cli.ranges import count
 from app.config import RigConfig, load_config
 from app.hardware_chain import hardware_chain, refusal
 from app.presets import resolved
+from app.protocol import runtime_directory
 from app.records.secrets_redacted import tighten
 from app.supervisor.claims import claim_all
 
@@ -158,6 +159,13 @@ def run(args: argparse.Namespace) -> int:
         say(f"SAFETY WAIVED: {waiver}")
     say(f"the API: {check_transport(config.server, args.host)}")
     root = usable_data_root(data_root(args.data_dir))
+    try:  # where the rig's socket goes: said now, not as a traceback of each process
+        runtime_directory()
+    except PermissionError as error:
+        raise ValueError(
+            f"the runtime directory is not safe for the rig's socket: {error} (set "
+            "HELIXLAB_RUNTIME_DIR to a directory of this user's, mode 0700)"
+        ) from None
     claims = claim_all(config, root.resolve())  # before any priority, catalog or instrument
     try:
         check_port(args.host, args.port)

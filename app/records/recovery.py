@@ -50,14 +50,21 @@ def recorded_extent(directory: Path) -> tuple[int, float | None, str | None]:
 def mark_interrupted(directory: Path, frames: int, ended_at: str | None) -> None:
     """The run's header says it was interrupted, with the frames it holds and when it ended;
     everything else stays as written."""
+    _amend_header(
+        directory, outcome="interrupted", outcome_reason=INTERRUPTED, frames=frames,
+        ended_at=ended_at,
+    )  # fmt: skip
+
+
+def _amend_header(directory: Path, **fields: Any) -> None:
+    """run.json with `fields` set, replaced whole; a header killed before it was complete is
+    left alone (the catalog still says what happened)."""
     path = directory / "run.json"
     try:
         header = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError):
-        return  # killed before its header was complete: the catalog still says interrupted
-    header.update(
-        outcome="interrupted", outcome_reason=INTERRUPTED, frames=frames, ended_at=ended_at
-    )
+        return
+    header.update(fields)
     temporary = directory / "run.json.tmp"
     temporary.write_text(json.dumps(header, indent=2, default=str))
     os.replace(temporary, path)
@@ -82,4 +89,21 @@ def recover_runs(catalog: Catalog, kind: str = "", **detail: Any) -> list[str]:
                 pass  # the run's directory is gone or full: the catalog still says it
         catalog.finish_run(run_id, "interrupted", INTERRUPTED, frames, ended_at)
         mark_interrupted(directory, frames, ended_at)
+        remove_empty_segments(directory)
     return run_ids
+
+
+def remove_empty_segments(directory: Path) -> list[str]:
+    """A kill between a segment's creation and its first frame leaves an empty file that no
+    reader can open: removed (the names, said in the run's header)."""
+    removed = []
+    for segment in sorted((directory / "video").glob("segment-*.avi")):
+        try:
+            if segment.stat().st_size == 0:
+                segment.unlink()
+                removed.append(segment.name)
+        except OSError:
+            continue
+    if removed:
+        _amend_header(directory, video_segments_removed_empty=removed)
+    return removed

@@ -90,6 +90,7 @@ class Requests:
     def __init__(self, service: RigService, publisher: Publisher) -> None:
         self.service = service
         self.publisher = publisher
+        self._slow = threading.Lock()  # held while a slow request runs off its session
         self._handlers: dict[Op, Callable[[Session, Any, Op, Any], None]] = {
             Op.INITIALIZE: self._initialize,
             Op.FOLLOW: self._follow,
@@ -128,6 +129,29 @@ class Requests:
             log.warning("ignored a %r message from the %s client", kind, session.client)
             return
         request_id = message.get("id")
+        if message.get("op") == Op.LEARN_SWIMMER.value:  # slow: the session reads on past it
+            self._off_the_session(session, request_id, message)
+            return
+        self._handle(session, request_id, message)
+
+    def _off_the_session(self, session: Session, request_id: Any, message: dict[str, Any]) -> None:
+        """A slow request (learning the swimmer: a frame's image analysed) in a thread of its
+        own, one at a time, so that what the session sends next — an E-STOP — is not queued
+        behind it (it was, by 67 ms median, 130 ms worst)."""
+        if not self._slow.acquire(blocking=False):
+            busy = RigError(ErrorKind.BUSY, "the swimmer is being learned already: wait for it")
+            self._fail(session, request_id, busy)
+            return
+
+        def handle() -> None:
+            try:
+                self._handle(session, request_id, message)
+            finally:
+                self._slow.release()
+
+        threading.Thread(target=handle, name="rig-slow-request", daemon=True).start()
+
+    def _handle(self, session: Session, request_id: Any, message: dict[str, Any]) -> None:
         try:
             op = Op(str(message.get("op")))
             args = self._args(op, message.get("args"))
@@ -351,6 +375,13 @@ class Requests:
         if last is None or last.image is None:
             raise RigError(ErrorKind.REFUSED, "no frame yet: wait for the camera")
         settings = vision_settings(engine.config)
+        height_px, width_px = last.image.shape[:2]
+        if args.at_px is not None and not (args.at_px[0] < width_px and args.at_px[1] < height_px):
+            raise RigError(
+                ErrorKind.INVALID,
+                f"the pixel {list(args.at_px)} is outside the image ({width_px} × {height_px} "
+                "px: columns 0 to width − 1, rows 0 to height − 1)",
+            )
         try:
             learned = learn_swimmer([last.image], settings, args.at_px)
         except NoSwimmerError as error:

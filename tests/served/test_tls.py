@@ -88,11 +88,22 @@ def test_a_non_loopback_address_needs_tls_and_a_proxy_a_loopback_api(tmp_path, c
 
 def test_bad_tls_files_are_said_before_anything_starts(tmp_path, certificate):
     cert, key = certificate
+    not_a_key = tmp_path / "not-a-key.pem"
+    not_a_key.write_bytes(cert.read_bytes())
+    not_a_key.chmod(0o600)
     done = helixlab(
-        "serve", "--tls-cert", str(key), "--tls-key", str(cert), "--data-dir", str(tmp_path)
+        "serve", "--tls-cert", str(key), "--tls-key", str(not_a_key), "--data-dir", str(tmp_path)
     )
     assert done.returncode == 2
     assert "cannot load the certificate" in done.stderr
+    open_key = tmp_path / "open-key.pem"
+    open_key.write_bytes(key.read_bytes())
+    open_key.chmod(0o644)
+    done = helixlab(
+        "serve", "--tls-cert", str(cert), "--tls-key", str(open_key), "--data-dir", str(tmp_path)
+    )
+    assert done.returncode == 2
+    assert f"is open to every user (mode 644): chmod 600 {open_key}" in done.stderr
     done = helixlab(
         "serve", "--tls-cert", str(tmp_path / "no.pem"), "--tls-key", str(key),
         "--data-dir", str(tmp_path),
