@@ -21,6 +21,7 @@ from pydantic import (
     model_validator,
 )
 
+from app.strict_numbers import NumbersAreNumbers
 from drivers.sensors import SENSORS
 
 Positive = Annotated[float, Field(gt=0)]
@@ -32,8 +33,9 @@ Text = Annotated[str, Field(max_length=200)]  # a name, a note: whatever a perso
 PositionMm = Annotated[float, Field(ge=-1_000, le=1_000)]  # a target's coordinate: a rig < 2 m
 
 
-class Model(BaseModel):
-    """Every configuration model: unknown keys refused, NaN and ±inf refused everywhere."""
+class Model(NumbersAreNumbers, BaseModel):  # BaseModel named: linters know it is one
+    """Every configuration model: unknown keys refused, NaN and ±inf refused everywhere, and
+    numbers given as numbers (`app.strict_numbers`)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 

@@ -69,6 +69,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from app.config import AcousticConfig, ControlConfig, DriveConfig, PositionMm, VisionConfig
 from app.limits import LimitViolationError
+from app.strict_numbers import NumbersAreNumbers
 
 PROTOCOL_VERSION = 1
 MAX_MESSAGE_BYTES = 16 * 2**20  # a campaign of 10 000 steps is a few MB
@@ -112,7 +113,10 @@ CONTROL_OPS = frozenset(
 )  # fmt: skip
 
 
-class Args(BaseModel):
+class Args(NumbersAreNumbers, BaseModel):  # BaseModel named: linters know it is one
+    """A request's arguments: unknown keys refused, NaN and ±inf too, and numbers given as
+    numbers (`app.strict_numbers`)."""
+
     model_config = ConfigDict(allow_inf_nan=False, extra="forbid")
 
 

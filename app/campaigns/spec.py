@@ -43,6 +43,7 @@ from app.config import (
     problems,
 )
 from app.protocol import MAX_CAMPAIGN_SPEC_CHARS, FollowArgs
+from app.strict_numbers import NumbersAreNumbers
 
 MAX_PLANNED_STEPS = 10_000  # steps × repeats × sweep values
 DurationS = Annotated[float, Field(ge=0, le=86_400)]  # a step lasts a day at most
@@ -58,7 +59,7 @@ def _distinct_rates(rates_hz: list[float]) -> list[float]:
     return rates_hz
 
 
-class Step(BaseModel):
+class Step(NumbersAreNumbers, BaseModel):  # BaseModel named: linters know it is one
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 

@@ -262,3 +262,24 @@ def test_dns_rebinding_is_refused_for_http_and_websockets(client):
     assert refused.value.code == 1008
     for name in ("localhost:8000", "127.0.0.1", "[::1]:8000"):  # loopback's names answer
         assert client.get("/api/v1/state", headers={"Host": name}).status_code == 200
+
+
+@pytest.mark.parametrize(
+    ("path", "body", "field"),
+    [
+        ("/jog", {"rate_hz": "2", "press": 1}, "rate_hz"),
+        ("/jog", {"rate_hz": 2, "tilt_y_deg": True, "press": 1}, "tilt_y_deg"),
+        ("/initialize", {"target_mm": [9, 0, "0"]}, "target_mm"),
+        ("/campaigns", {"steps": [{"action": "hover", "duration_s": "9"}]}, "duration_s"),
+        ("/settings/acoustic/preview", {"amplitude_vpp": "0.1"}, "amplitude_vpp"),
+    ],
+)
+def test_a_string_or_a_boolean_is_no_number(client, path, body, field):
+    """pydantic's lax mode read `"9"` as 9 and `true` as 1; a lab means neither."""
+    reply = send(client, "POST", path, body, **locked(client))
+    assert reply.status_code == 422, reply.text
+    assert f"{field}: a number is due" in reply.text
+    drive = client.get("/api/v1/settings/coils").json()
+    as_text = client.put("/api/v1/settings/coils", json=drive | {"field_mt": "5"})
+    assert as_text.status_code == 422
+    assert "field_mt: a number is due" in as_text.text
