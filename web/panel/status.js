@@ -68,7 +68,10 @@ export function StatusStrip() {
     <span data-testid="campaign">campaign: ${campaign ? html`<a href="#/campaigns">${campaign}</a>` : "none"}</span>
     <span class="role">as ${role}</span>
     <span class=${`link link-${link}`} data-testid="connection">${link}</span>
-    <button class="estop" data-testid="estop" accesskey="e" title="Emergency stop (Alt+E): outputs off, now"
+    <button class="estop" data-testid="estop" accesskey="e"
+      title=${role === "observer"
+        ? "E-STOP is for operators: an observer watches (an operator, the shell's helixlab estop or the hardware stop the rig)"
+        : "Emergency stop (Alt+E): outputs off, now"}
       onClick=${emergencyStop} disabled=${role === "observer"}>E-STOP</button>
   </header>`;
 }
