@@ -5,7 +5,9 @@ in-process API tests run one in threads beside the API."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import logging
 import os
 from pathlib import Path
 from typing import Any
@@ -17,6 +19,8 @@ from app.rig_process.requests import Requests
 from app.rig_process.service import RigService
 from app.rig_process.sessions import Listener, Session
 from app.supervisor.heartbeat import HeartbeatSender
+
+log = logging.getLogger(__name__)
 
 
 class RigHost:
@@ -148,6 +152,15 @@ def point_to(data_root: Path, socket_path: Path) -> None:
     knows the data root finds the rig whatever its runtime directory."""
     pointer = data_root / SOCKET_POINTER
     written = pointer.with_name(pointer.name + ".new")
-    written.write_text(str(socket_path))
-    written.chmod(0o600)
-    written.replace(pointer)
+    try:
+        written.write_text(str(socket_path))
+        written.chmod(0o600)
+        written.replace(pointer)
+    except OSError as error:  # a full or read-only data disk: the rig serves all the same
+        log.warning(
+            "cannot write %s (%s): `helixlab estop` finds the rig only from a shell with its "
+            "runtime directory",
+            pointer, error.strerror,
+        )  # fmt: skip
+        with contextlib.suppress(OSError):
+            written.unlink()

@@ -3,11 +3,11 @@ instrument it drives, system-wide, so that a second `helixlab serve` is refused 
 raises its priority, recovers the catalog or opens a box (a second one once starved the first
 rig's coil stream, marked its run interrupted and took its instruments over).
 
-A claim is an advisory lock (flock) on a file: the data directory's in the directory itself,
-an instrument's in the system's temporary directory under a name of its resource (every user
-can open it, so a rig of another user's is seen too). The kernel drops a lock with the process
-that held it, however it ended: nothing is left to clean up. The holder writes what it is into
-the file, for the one refused to name it.
+A claim is an advisory lock (flock): the data directory's on the directory itself, an
+instrument's on a file in the system's temporary directory named after its resource (every
+user can open it, so a rig of another user's is seen too). The kernel drops a lock with the
+process that held it, however it ended: nothing is left to clean up. The holder writes what it
+is (into `.serve.lock` for the data directory), for the one refused to name it.
 """
 
 from __future__ import annotations
@@ -55,14 +55,18 @@ def instrument_lock(what: str) -> Path:
     return Path(tempfile.gettempdir()) / f"helixlab-instrument-{digest}.lock"
 
 
-def claim(what: str, path: Path, holder: str) -> Claim:
-    """`path` locked for this process, `holder` written into it; ValueError naming who holds
-    it otherwise."""
+def claim(what: str, path: Path, holder: str, locked: Path | None = None) -> Claim:
+    """`locked` (a directory; by default `path` itself) locked for this process and `holder`
+    written into `path` (where it can be: a full or read-only disk takes no writes);
+    ValueError naming who holds it otherwise."""
     flags = os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC
-    try:
-        fd = os.open(path, flags | os.O_RDWR, 0o644)
-    except PermissionError:  # another user's file: it can be locked, not written
-        fd = os.open(path, flags | os.O_RDONLY)
+    if locked is not None:
+        fd = os.open(locked, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+    else:
+        try:
+            fd = os.open(path, flags | os.O_RDWR, 0o644)
+        except PermissionError:  # another user's file: it can be locked, not written
+            fd = os.open(path, flags | os.O_RDONLY)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError as error:
@@ -77,8 +81,11 @@ def claim(what: str, path: Path, holder: str) -> Claim:
             "it first: nothing was started"
         ) from None
     with contextlib.suppress(OSError):
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, holder.encode(), 0)
+        if locked is None:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, holder.encode(), 0)
+        else:
+            path.write_text(holder)
     return Claim(what, fd)
 
 
@@ -88,7 +95,9 @@ def claim_all(config: RigConfig, data_root: Path) -> list[Claim]:
     holder = f"pid {os.getpid()}, user {os.getuid()}, data directory {data_root}"
     claims: list[Claim] = []
     try:
-        claims.append(claim(f"the data directory {data_root}", data_root / DATA_ROOT_LOCK, holder))
+        # the directory itself locked: a full or read-only disk can be locked all the same
+        root = f"the data directory {data_root}"
+        claims.append(claim(root, data_root / DATA_ROOT_LOCK, holder, locked=data_root))
         for what in instruments(config):
             claims.append(claim(what, instrument_lock(what), f"{holder}, driving {what}"))
     except BaseException:

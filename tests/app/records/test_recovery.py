@@ -12,7 +12,7 @@ def test_an_interrupted_run_loses_its_empty_segment_and_says_so(tmp_path):
     (run / "video").mkdir(parents=True)
     (run / "video" / "segment-00000.avi").write_bytes(b"RIFF" + bytes(100))
     (run / "video" / "segment-00001.avi").write_bytes(b"")  # killed before its first frame
-    (run / "telemetry.csv").write_text("frame,time_s\n0,0.0\n1,0.03\n2,0.0")  # a torn last row
+    (run / "telemetry.csv").write_text("frame,time_s\n0,0.0\n1,0.03\n2")  # a torn last row
     (run / "run.json").write_text(json.dumps({"outcome": None}))
     catalog = Catalog(tmp_path / "catalog.sqlite")
     catalog.add_run("r1", run, None)
