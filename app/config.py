@@ -253,7 +253,9 @@ class FluidConfig(Model):
     temperature by `viscosity_change_per_c` for each degree (compounding)."""
 
     name: str = "glycerol"
-    viscosity_pa_s: Positive | None = None  # at temperature_c; default: the fluid's own
+    # at temperature_c; default: the fluid's own. A liquid's: hot water's 3e-4 Pa·s to a
+    # thick syrup's 1e3 (a run's header with 1e-30 broke the report's physics)
+    viscosity_pa_s: Annotated[float, Field(ge=1e-4, le=1e3)] | None = None
     temperature_c: Annotated[float, Field(ge=-20, le=100)] | None = None  # default: its own
     viscosity_change_per_c: Annotated[float, Field(gt=-1, lt=1)] | None = None  # glycerol −0.082
 

@@ -224,3 +224,15 @@ def test_reports_wait_in_a_bounded_queue(tmp_path, monkeypatch):
         return await asyncio.gather(*waiting)
 
     assert asyncio.run(ask_for_three()) == [{"run": "a"}, {"run": "b"}, {"run": "a"}]
+
+
+@pytest.mark.parametrize("viscosity_pa_s", [1e-30, 1e30])
+def test_a_header_whose_fluid_is_no_fluid_is_not_a_server_error(run, viscosity_pa_s):
+    """The audit's 37th run: a viscosity of 1e-30 Pa·s answered 500."""
+    client, run_id, directory = run
+    header = json.loads((directory / "run.json").read_text())
+    header["config"]["fluid"]["viscosity_pa_s"] = viscosity_pa_s
+    (directory / "run.json").write_text(json.dumps(header))
+    reply = report(client, run_id)
+    assert reply.status_code in (200, 409), reply.text
+    json.loads(reply.text)
