@@ -13,17 +13,16 @@ import ssl
 import threading
 import time
 
-from app.api_process.hosts import WILDCARDS
-
 PING_EVERY_S = 1.0
 REPLY_TIMEOUT_S = 1.0
 HUNG_AFTER_S = 5.0
 START_GRACE_S = 30.0  # a first start (the fork server, the routes) takes a second or two
+ANY_ADDRESS = ("0.0.0.0", "::", "")  # listening on every interface: asked on loopback
 
 
 class ApiPing:
     def __init__(self, host: str, port: int, tls: bool) -> None:
-        self.host = "127.0.0.1" if host in WILDCARDS else host.strip("[]")
+        self.host = "127.0.0.1" if host in ANY_ADDRESS else host.strip("[]")
         self.port = port
         self.tls = tls
         self.answered_at_s: float | None = None
